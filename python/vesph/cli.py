@@ -109,6 +109,13 @@ def cmd_bench(args) -> int:
     if unknown:
         raise ValueError(f"unknown scheme(s) {', '.join(unknown)} (known: {', '.join(bench.SCHEMES)})")
     threads = [int(t) for t in args.threads.split(",")]
+    if args.timesteps:
+        from . import bench_timesteps
+
+        rows = [r for s in (args.schemes.split(",") if args.schemes else ["ssph"])
+                for r in bench_timesteps.compare(s, args.resolution, threads[0])]
+        print(json.dumps(rows, indent=2) if args.json else bench_timesteps.format_table(rows))
+        return 0
     if args.scaling:
         result = bench.scaling(schemes, args.steps, threads=threads[0])
         if args.json:
@@ -179,6 +186,9 @@ def main(argv=None) -> int:
     b.add_argument("--steps", type=int, default=5, help="timed steps per case (default 5)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--scaling", action="store_true", help="time per update for N = 10^4 ... 10^7")
+    b.add_argument("--timesteps", action="store_true",
+                   help="individual against global time steps on the 3-D Sedov blast (default scheme ssph)")
+    b.add_argument("--resolution", type=int, default=24, help="--timesteps: particles per box side (default 24)")
     b.set_defaults(func=cmd_bench)
     fields = ["rho", "P", "u", "v", "vx", "vy", "vz", "V"]
     pl = sub.add_parser("plot", help="plot a snapshot: 1-D profile (with the exact solution), 2-D map, "

@@ -87,6 +87,10 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
         "cfl": Key("float", 0.3, "Courant factor of the time step", check=_bound(0, 1)),
         "max_steps": Key("int", 10000000, "stop after this many steps", check=_bound(0)),
         "dt_max": Key("float", math.inf, "upper limit on the time step", check=_bound(0), allow_inf=True),
+        "individual_steps": Key("bool", False, "individual time steps in power-of-two bins (only active particles "
+                                "are updated); a step then counts one cycle between synchronisation points"),
+        "limiter": Key("bool", True, "Saitoh & Makino (2009) limiter on individual steps: no step more than 4x a "
+                       "neighbour's, and sleeping neighbours woken when a shock arrives"),
     },
     "output": {
         "dir": Key("str", "out", "output directory"),

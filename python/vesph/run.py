@@ -54,6 +54,8 @@ def engine_options(params: Params, dim: int) -> dict:
         balsara=(dim > 1) if balsara == "auto" else balsara == "on",
         cfl=params["time.cfl"],
         dt_max=params["time.dt_max"],
+        individual_steps=params["time.individual_steps"],
+        limiter=params["time.limiter"],
         threads=params["run.threads"],
     )
 

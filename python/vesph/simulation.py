@@ -42,6 +42,7 @@ SHORTHANDS = {
     "p_inf": "hydro.p_inf",
     "cfl": "time.cfl",
     "dt_max": "time.dt_max",
+    "individual_steps": "time.individual_steps",
     "max_steps": "time.max_steps",
     "end": "time.end",
     "threads": "run.threads",

@@ -165,9 +165,10 @@ fn interact<const D: usize, F: PairForm<D>>(
     }
 }
 
-/// Computes accelerations, dU/dt and signal velocities of every owned particle
-/// into `out` (length n_real). `inv_support[j]` is 1/H_j for every entry, and
-/// the grid's per-cell supports must have been set from it.
+/// Computes accelerations, dU/dt and signal velocities of the owned particles
+/// `active` into `out` (one entry each). `inv_support[j]` is 1/H_j for every
+/// entry, and the grid's per-cell supports must have been set from it.
+#[allow(clippy::too_many_arguments)]
 pub fn compute<const D: usize>(
     p: &Particles<D>,
     grid: &CellGrid<D>,
@@ -175,15 +176,16 @@ pub fn compute<const D: usize>(
     form: ForceForm,
     visc: &Viscosity,
     inv_support: &[f64],
+    active: &[u32],
     out: &mut [ForceResult<D>],
 ) {
+    let pairs = out.par_iter_mut().zip(active.par_iter());
     match form {
-        ForceForm::VolumeElement => out.par_iter_mut().enumerate().for_each(|(i, o)| {
-            *o = interact(i, p, grid, kernel, &VolumeElementForm, visc, inv_support)
+        ForceForm::VolumeElement => pairs.for_each(|(o, &i)| {
+            *o = interact(i as usize, p, grid, kernel, &VolumeElementForm, visc, inv_support)
         }),
-        ForceForm::GradH => out
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, o)| *o = interact(i, p, grid, kernel, &GradHForm, visc, inv_support)),
+        ForceForm::GradH => pairs.for_each(|(o, &i)| {
+            *o = interact(i as usize, p, grid, kernel, &GradHForm, visc, inv_support)
+        }),
     }
 }

@@ -13,11 +13,13 @@ pub mod force;
 pub mod geometry;
 pub mod ghosts;
 pub mod kernel;
+pub mod limiter;
 pub mod particles;
 pub mod scheme;
 pub mod sfc;
 pub mod sim;
 pub mod smoothing;
+pub mod timeline;
 pub mod viscosity;
 
 pub use error::{Error, ErrorKind, Result};

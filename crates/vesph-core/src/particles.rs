@@ -63,6 +63,13 @@ pub struct Particles<const D: usize> {
     pub evolved_half: Vec<f64>,
     /// d(evolved)/dt, set by the scheme after the force pass
     pub evolved_rate: Vec<f64>,
+
+    // individual time steps (see `crate::timeline`)
+    /// the step each particle may take next, from its CFL condition and the limiter (seconds)
+    pub step_length: Vec<f64>,
+    /// start and end of the particle's current step on the integer timeline of the cycle
+    pub step_begin: Vec<u64>,
+    pub step_end: Vec<u64>,
 }
 
 /// One ghost's origin: which owned particle it copies and the periodic shift.
@@ -186,6 +193,18 @@ macro_rules! for_each_owned_field {
             let $v = &mut $p.evolved_rate;
             $body;
         }
+        {
+            let $v = &mut $p.step_length;
+            $body;
+        }
+        {
+            let $v = &mut $p.step_begin;
+            $body;
+        }
+        {
+            let $v = &mut $p.step_end;
+            $body;
+        }
     }};
 }
 
@@ -240,6 +259,9 @@ impl<const D: usize> Particles<D> {
             evolved: vec![0.0; n],
             evolved_half: vec![0.0; n],
             evolved_rate: vec![0.0; n],
+            step_length: vec![0.0; n],
+            step_begin: vec![0; n],
+            step_end: vec![0; n],
         }
     }
 

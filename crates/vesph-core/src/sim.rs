@@ -1,9 +1,13 @@
 //! The simulation: state, the pipeline of passes, and the kick-drift-kick
-//! leapfrog with a global adaptive step (Δt = C h / v_sig).
+//! leapfrog with a global adaptive step (Δt = C h / v_sig), or with
+//! individual steps in power-of-two bins (`individual.rs`).
 //!
 //! The integrator knows nothing of the scheme: it asks the scheme for
 //! volumes, and the shared force pass for accelerations and heating.
 
+mod individual;
+
+use std::sync::atomic::AtomicU64;
 use std::time::Instant;
 
 use crate::cells::CellGrid;
@@ -39,6 +43,10 @@ pub struct Config {
     pub threads: usize,
     /// re-sort particles along the space-filling curve every this many steps
     pub resort_every: u64,
+    /// individual time steps in power-of-two bins instead of one global step
+    pub individual_steps: bool,
+    /// the Saitoh & Makino (2009) limiter on individual steps
+    pub limiter: bool,
 }
 
 impl Default for Config {
@@ -64,6 +72,8 @@ impl Default for Config {
             dt_max: f64::INFINITY,
             threads: 0,
             resort_every: 32,
+            individual_steps: false,
+            limiter: true,
         }
     }
 }
@@ -113,6 +123,13 @@ pub struct PassTimings {
     pub solver_iterations: u64,
     /// neighbour pairs visited by the force pass (owned particle, neighbour)
     pub interactions: u64,
+    /// particles whose forces were computed, summed over the force passes
+    pub particle_updates: u64,
+    /// force passes (one per step with a global step, one per occupied
+    /// time-bin boundary with individual steps)
+    pub substeps: u64,
+    /// steps cut short by the limiter's wake-up
+    pub wakeups: u64,
     pub steps: u64,
 }
 
@@ -140,6 +157,15 @@ pub struct Simulation<const D: usize> {
     force_scratch: Vec<ForceResult<D>>,
     /// 1/H of every entry, for the force pass
     inv_support: Vec<f64>,
+    /// the owned particles the next force pass computes (all with a global step)
+    active: Vec<u32>,
+    is_active: Vec<bool>,
+    all_active: bool,
+    /// limiter scratch: wanted steps of the active particles, current step of
+    /// every owned particle, and the wake-up caps (f64 bits)
+    wanted: Vec<f64>,
+    current: Vec<f64>,
+    wake: Vec<AtomicU64>,
     pool: rayon::ThreadPool,
     pub time: f64,
     pub steps: u64,
@@ -195,6 +221,11 @@ fn validate_config(c: &Config) -> Result<()> {
                 "fixed time step must be > 0, got {dt}"
             )));
         }
+    }
+    if c.individual_steps && c.fixed_dt.is_some() {
+        return Err(Error::invalid(
+            "a fixed time step and individual time steps exclude each other",
+        ));
     }
     if !(c.viscosity.alpha >= 0.0 && c.viscosity.beta >= 0.0) {
         return Err(Error::invalid(
@@ -292,6 +323,12 @@ impl<const D: usize> Simulation<D> {
             smooth_scratch: Vec::with_capacity(n),
             force_scratch: vec![ForceResult::default(); n],
             inv_support: Vec::with_capacity(n),
+            active: Vec::with_capacity(n),
+            is_active: Vec::with_capacity(n),
+            all_active: false,
+            wanted: Vec::with_capacity(n),
+            current: Vec::with_capacity(n),
+            wake: (0..n).map(|_| AtomicU64::new(0)).collect(),
             pool,
             time: 0.0,
             steps: 0,
@@ -300,9 +337,14 @@ impl<const D: usize> Simulation<D> {
             step_log: Vec::new(),
             timings: PassTimings::default(),
         };
-        sim.compute_derivatives()
+        sim.activate_all();
+        sim.compute_derivatives(false)
             .map_err(|e| e.context("initial conditions"))?;
-        sim.dt_next = sim.courant_step();
+        sim.dt_next = if sim.config.individual_steps {
+            sim.plan_steps()
+        } else {
+            sim.courant_step()
+        };
         Ok(sim)
     }
 
@@ -338,6 +380,7 @@ impl<const D: usize> Simulation<D> {
             p.evolved.len(),
             p.evolved_half.len(),
             p.evolved_rate.len(),
+            p.step_length.len(),
             p.weight.len(),
             p.smoothed.len(),
         ];
@@ -356,6 +399,10 @@ impl<const D: usize> Simulation<D> {
         self.dt_next = dt_next;
         self.scheme.set_state(state);
         self.force_scratch.resize(n, ForceResult::default());
+        self.parts.step_begin.resize(n, 0);
+        self.parts.step_end.resize(n, 0);
+        self.wake = (0..n).map(|_| AtomicU64::new(0)).collect();
+        self.all_active = false;
         Ok(())
     }
 
@@ -386,8 +433,23 @@ impl<const D: usize> Simulation<D> {
             .fold(0.0f64, |a, &h| a.max(g * h))
     }
 
-    /// The pipeline after a drift: neighbours, volumes, EOS, forces.
-    fn compute_derivatives(&mut self) -> Result<()> {
+    /// Marks every owned particle active (the global step, and synchronisation points).
+    fn activate_all(&mut self) {
+        let n = self.parts.n_real;
+        if self.all_active && self.active.len() == n {
+            return;
+        }
+        self.active.clear();
+        self.active.extend(0..n as u32);
+        self.is_active.clear();
+        self.is_active.resize(n, true);
+        self.all_active = true;
+    }
+
+    /// The pipeline after a drift: neighbours, volumes, EOS, forces of the
+    /// active particles. With `subset`, schemes with local volumes solve only
+    /// the active particles' volumes; the others keep their drifted ones.
+    fn compute_derivatives(&mut self, subset: bool) -> Result<()> {
         let scheme_name = self.scheme.name();
         let step = self.steps;
         let where_ = |pass: &str| format!("step {step}, {pass} pass, scheme {scheme_name}");
@@ -411,6 +473,11 @@ impl<const D: usize> Simulation<D> {
                 eos: self.eos.as_ref(),
                 settings: &self.config.smoothing,
                 reach: Reach(if periodic { margin } else { f64::INFINITY }),
+                active: if subset && self.scheme.local_volumes() {
+                    Some(&self.active)
+                } else {
+                    None
+                },
                 scratch: &mut self.smooth_scratch,
             };
             let scheme = &mut self.scheme;
@@ -440,11 +507,12 @@ impl<const D: usize> Simulation<D> {
         self.grid.set_supports(&self.inv_support);
         let (p, grid, kernel, inv) = (&self.parts, &self.grid, &self.kernel, &self.inv_support);
         let (form, visc) = (self.scheme.force_form(), &self.config.viscosity);
-        let out = &mut self.force_scratch;
-        out.resize(p.n_real, ForceResult::default());
+        let (out, active) = (&mut self.force_scratch, &self.active);
+        out.resize(active.len(), ForceResult::default());
         self.pool
-            .install(|| force::compute(p, grid, kernel, form, visc, inv, out));
-        for (i, r) in self.force_scratch.iter().enumerate() {
+            .install(|| force::compute(p, grid, kernel, form, visc, inv, active, out));
+        for (r, &i) in self.force_scratch.iter().zip(&self.active) {
+            let i = i as usize;
             if !(r.acceleration.iter().all(|a| a.is_finite()) && r.heating.is_finite()) {
                 return Err(Error::nonphysical(format!(
                     "acceleration or heating of particle {} is not finite",
@@ -464,6 +532,8 @@ impl<const D: usize> Simulation<D> {
             .iter()
             .map(|r| r.interactions as u64)
             .sum::<u64>();
+        self.timings.particle_updates += self.active.len() as u64;
+        self.timings.substeps += 1;
         self.timings.forces += clock.elapsed().as_secs_f64();
         Ok(())
     }
@@ -501,26 +571,23 @@ impl<const D: usize> Simulation<D> {
         if let Some(dt) = self.config.fixed_dt {
             return dt;
         }
-        let p = &self.parts;
-        let mut dt = self.config.dt_max;
-        for i in 0..p.n_real {
-            dt = dt.min(self.config.cfl * p.h[i] / p.signal_velocity[i]);
-            if p.heating[i] < 0.0 {
-                dt = dt.min(0.5 * p.energy[i] / -p.heating[i]);
-            }
-        }
-        dt
+        (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)))
     }
 
-    /// Takes one kick-drift-kick step of min(next Δt, `dt_limit`); returns the step taken.
-    pub fn step(&mut self, dt_limit: f64) -> Result<f64> {
-        let dt = self.dt_next.min(dt_limit);
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::nonphysical(format!(
-                "time step is {dt} at step {}",
-                self.steps
-            )));
+    /// Owned particle i's own step: C h_i / v_sig,i, and ½ U_i / |dU_i/dt| when cooling.
+    #[inline]
+    fn particle_step(&self, i: usize) -> f64 {
+        let p = &self.parts;
+        let mut dt = self.config.cfl * p.h[i] / p.signal_velocity[i];
+        if p.heating[i] < 0.0 {
+            dt = dt.min(0.5 * p.energy[i] / -p.heating[i]);
         }
+        dt.min(self.config.dt_max)
+    }
+
+    /// Re-sorts the owned particles along the space-filling curve every
+    /// `resort_every` steps (at synchronisation points only).
+    fn maybe_resort(&mut self) {
         if self.config.resort_every > 0
             && self.steps > 0
             && self.steps % self.config.resort_every == 0
@@ -529,6 +596,24 @@ impl<const D: usize> Simulation<D> {
             let order = sfc::morton_order(&self.parts.position[..self.parts.n_real], &self.sim_box);
             self.parts.permute(&order);
         }
+    }
+
+    /// Takes one kick-drift-kick step of min(next Δt, `dt_limit`); returns the
+    /// step taken. With individual steps this is one cycle: from one
+    /// synchronisation point to the next, through every time bin.
+    pub fn step(&mut self, dt_limit: f64) -> Result<f64> {
+        let dt = self.dt_next.min(dt_limit);
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::nonphysical(format!(
+                "time step is {dt} at step {}",
+                self.steps
+            )));
+        }
+        self.maybe_resort();
+        if self.config.individual_steps {
+            return self.cycle(dt);
+        }
+        self.activate_all();
         let half = 0.5 * dt;
         let n = self.parts.n_real;
         let clock = Instant::now();
@@ -555,7 +640,7 @@ impl<const D: usize> Simulation<D> {
         self.steps += 1;
         self.check_energies("drift")?;
         self.timings.integration += clock.elapsed().as_secs_f64();
-        self.compute_derivatives()?;
+        self.compute_derivatives(false)?;
         let clock = Instant::now();
         {
             let p = &mut self.parts;
@@ -572,6 +657,12 @@ impl<const D: usize> Simulation<D> {
         self.time += dt;
         self.dt_next = self.courant_step();
         self.timings.integration += clock.elapsed().as_secs_f64();
+        self.finish_step(dt);
+        Ok(dt)
+    }
+
+    /// Counts a completed step and logs it.
+    fn finish_step(&mut self, dt: f64) {
         self.timings.steps += 1;
         self.step_log.push(StepRecord {
             step: self.steps,
@@ -580,7 +671,6 @@ impl<const D: usize> Simulation<D> {
             volume: self.last_volume_report,
             totals: self.totals(),
         });
-        Ok(dt)
     }
 
     fn check_energies(&self, pass: &str) -> Result<()> {

@@ -222,24 +222,26 @@ fn finish<const D: usize>(
     }
 }
 
-/// Solves h and y for every owned particle with the current weights and
-/// writes `h`, `smoothed`, `grad_h`, `div_v`, `curl_v` and `neighbours`.
-/// `scratch` is reused between calls.
+/// Solves h and y for the owned particles in `active` (every owned particle
+/// when `None`) with the current weights and writes their `h`, `smoothed`,
+/// `grad_h`, `div_v`, `curl_v` and `neighbours`. `scratch` is reused between calls.
 pub fn solve<const D: usize>(
     parts: &mut Particles<D>,
     grid: &CellGrid<D>,
     kernel: &Kernel,
     settings: &SmoothingSettings,
     reach: Reach,
+    active: Option<&[u32]>,
     scratch: &mut Vec<SmoothResult>,
 ) -> Result<SmoothingReport> {
-    let n = parts.n_real;
+    let n = active.map_or(parts.n_real, |a| a.len());
+    let index = |k: usize| active.map_or(k, |a| a[k] as usize);
     scratch.resize(n, SmoothResult::default());
     {
         let p: &Particles<D> = parts;
-        let outcomes: Result<()> = scratch.par_iter_mut().enumerate().try_for_each(|(i, out)| {
+        let outcomes: Result<()> = scratch.par_iter_mut().enumerate().try_for_each(|(k, out)| {
             CANDIDATES.with(|c| {
-                *out = solve_one(i, p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
+                *out = solve_one(index(k), p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
                 Ok(())
             })
         });
@@ -261,7 +263,8 @@ pub fn solve<const D: usize>(
     }
     let mut report = SmoothingReport::default();
     let gamma_k = kernel.support_ratio();
-    for (i, r) in scratch.iter().enumerate() {
+    for (k, r) in scratch.iter().enumerate() {
+        let i = index(k);
         parts.h[i] = r.h;
         parts.smoothed[i] = r.smoothed;
         parts.grad_h[i] = r.grad_h;

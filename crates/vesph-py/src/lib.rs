@@ -208,14 +208,15 @@ struct Engine {
 
 #[pymethods]
 impl Engine {
-    /// Engine(dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *, h=None, ids=None, scheme="disph", kernel="cubic", gamma=5/3, eta=1.2348, h_tolerance=1e-6, h_max_iterations=50, visc_alpha=1.0, visc_beta=3.0, balsara=True, cfl=0.3, dt_max=inf, fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0)
+    /// Engine(dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *, h=None, ids=None, scheme="disph", kernel="cubic", gamma=5/3, eta=1.2348, h_tolerance=1e-6, h_max_iterations=50, visc_alpha=1.0, visc_beta=3.0, balsara=True, cfl=0.3, dt_max=inf, fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0, fixed_h=False, individual_steps=False, limiter=True)
     ///
     /// positions and velocities are (N, dim) float64; internal_energies is the specific u.
     #[new]
     #[pyo3(signature = (dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *,
         h=None, ids=None, scheme="disph", kernel="cubic", gamma=5.0/3.0, eta=1.2348, h_tolerance=1e-6,
         h_max_iterations=50, visc_alpha=1.0, visc_beta=3.0, balsara=true, cfl=0.3, dt_max=f64::INFINITY,
-        fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0, fixed_h=false))]
+        fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0, fixed_h=false,
+        individual_steps=false, limiter=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -246,6 +247,8 @@ impl Engine {
         eos: &str,
         p_inf: f64,
         fixed_h: bool,
+        individual_steps: bool,
+        limiter: bool,
     ) -> PyResult<Self> {
         let eos = match eos {
             "ideal" => EosChoice::Ideal,
@@ -281,6 +284,8 @@ impl Engine {
             fixed_dt,
             dt_max,
             threads,
+            individual_steps,
+            limiter,
             ..Config::default()
         };
         let args = (
@@ -451,6 +456,9 @@ impl Engine {
             d.set_item("integration", t.integration)?;
             d.set_item("solver_iterations", t.solver_iterations)?;
             d.set_item("interactions", t.interactions)?;
+            d.set_item("particle_updates", t.particle_updates)?;
+            d.set_item("substeps", t.substeps)?;
+            d.set_item("wakeups", t.wakeups)?;
             d.set_item("steps", t.steps)?;
         });
         Ok(d)
@@ -469,7 +477,7 @@ impl Engine {
             macro_rules! vectors { ($($f:ident),*) => { $( d.set_item(stringify!($f), flatten(&p.$f[..n]).into_pyarray(py).reshape([n, dim])?)?; )* } }
             scalars!(mass, energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, div_v, curl_v,
                      balsara, heating, signal_velocity, energy_half, velocity_divergence, viscous_heating, evolved,
-                     evolved_half, evolved_rate);
+                     evolved_half, evolved_rate, step_length);
             vectors!(position, velocity, acceleration, velocity_half);
             d.set_item("id", PyArray1::from_slice(py, &p.id[..n]))?;
             d.set_item("neighbours", PyArray1::from_slice(py, &p.neighbours[..n]))?;
@@ -501,7 +509,7 @@ impl Engine {
             } )* } }
             scalars!(mass, energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, div_v, curl_v,
                      balsara, heating, signal_velocity, energy_half, velocity_divergence, viscous_heating, evolved,
-                     evolved_half, evolved_rate);
+                     evolved_half, evolved_rate, step_length);
             vectors!(position, velocity, acceleration, velocity_half);
             let ids: PyReadonlyArray1<u64> = item("id")?.extract()?;
             s.parts.id = ids.as_array().to_vec();

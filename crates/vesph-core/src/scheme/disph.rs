@@ -19,6 +19,10 @@ impl<const D: usize> Scheme<D> for Disph {
         ForceForm::VolumeElement
     }
 
+    fn local_volumes(&self) -> bool {
+        true
+    }
+
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
         let p = &mut *pass.parts;
         // Z_i = U_i  (notes [1])

@@ -61,6 +61,9 @@ pub struct DensityPass<'a, const D: usize> {
     pub settings: &'a SmoothingSettings,
     /// the largest support radius the ghost layer covers
     pub reach: Reach,
+    /// the owned particles whose volumes are wanted (all when `None`); only
+    /// schemes with local volumes ([`Scheme::local_volumes`]) are given a subset
+    pub active: Option<&'a [u32]>,
     pub scratch: &'a mut Vec<SmoothResult>,
 }
 
@@ -74,15 +77,26 @@ impl<const D: usize> DensityPass<'_, D> {
             self.kernel,
             self.settings,
             self.reach,
+            self.active,
             self.scratch,
         )
     }
 
-    /// Sets V = Z / y for every owned particle (notes [14]-[16]).
+    /// Sets V = Z / y for every particle of the pass (notes [14]-[16]).
     pub fn volumes_from_weights(&mut self) {
         let p = &mut *self.parts;
-        for i in 0..p.n_real {
-            p.volume[i] = p.weight[i] / p.smoothed[i];
+        match self.active {
+            None => {
+                for i in 0..p.n_real {
+                    p.volume[i] = p.weight[i] / p.smoothed[i];
+                }
+            }
+            Some(active) => {
+                for &i in active {
+                    let i = i as usize;
+                    p.volume[i] = p.weight[i] / p.smoothed[i];
+                }
+            }
         }
     }
 }
@@ -92,6 +106,13 @@ pub trait Scheme<const D: usize>: Send + Sync {
     /// The run-time name (`scheme.name` in the parameter file).
     fn name(&self) -> &'static str;
     fn force_form(&self) -> ForceForm;
+    /// Whether a particle's volume depends only on its neighbours' current
+    /// weights (an explicit y = Σ Z W), so that with individual time steps
+    /// only the active particles need new volumes. Implicit schemes solve
+    /// every particle each time.
+    fn local_volumes(&self) -> bool {
+        false
+    }
     /// Computes every owned particle's volume, h and y at the current positions.
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport>;
     /// After the force pass: the rate of the scheme's evolved variable

@@ -18,6 +18,10 @@ impl<const D: usize> Scheme<D> for Ssph {
         ForceForm::GradH
     }
 
+    fn local_volumes(&self) -> bool {
+        true
+    }
+
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
         let p = &mut *pass.parts;
         p.weight[..p.n_real].copy_from_slice(&p.mass[..p.n_real]);

@@ -1,0 +1,246 @@
+//! Individual time steps: kick-drift-kick in power-of-two time bins.
+//!
+//! A cycle runs from one synchronisation point to the next (the longest
+//! step any particle may take). Inside it each particle i steps with
+//! Δt_i = 2^-b_i of the cycle (`crate::timeline`); at every bin boundary
+//! only the particles whose step ends there are active:
+//! - every particle drifts, x += v_{1/2} Δt, and its velocity, energy and
+//!   scheme variable are predicted to the current time from their
+//!   half-step values (so neighbours see current values);
+//! - inactive particles drift their volume and smoothing length with the
+//!   velocity divergence, V ∝ exp(∇·v t), h ∝ V^(1/D) (local schemes: only
+//!   active particles solve new volumes; implicit schemes solve everyone);
+//! - active particles get forces, their closing half kick, a new step from
+//!   their CFL condition and the Saitoh & Makino limiter, and their opening
+//!   half kick;
+//! - particles woken by the limiter have their step cut short, with the
+//!   opening kick corrected to the shorter step (as in SWIFT).
+//!
+//! Momentum and energy are exact only to the integrator's order here:
+//! pair forces act on i and j at different times.
+
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+use super::Simulation;
+use crate::error::{Error, Result};
+use crate::limiter::{self, Neighbourhood};
+use crate::particles::Particles;
+use crate::timeline::{step_ticks, woken_end, CYCLE_TICKS};
+
+/// The opening half kick of particle i's step: half-step values from the current ones.
+#[inline]
+fn open_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) {
+    for k in 0..D {
+        p.velocity_half[i][k] = p.velocity[i][k] + half * p.acceleration[i][k];
+    }
+    p.energy_half[i] = p.energy[i] + half * p.heating[i];
+    p.evolved_half[i] = p.evolved[i] + half * p.evolved_rate[i];
+}
+
+impl<const D: usize> Simulation<D> {
+    /// At a synchronisation point (every particle active, forces fresh):
+    /// each particle's next step from its CFL condition and the limiter,
+    /// stored in `parts.step_length`. Returns the cycle length to take next.
+    pub(super) fn plan_steps(&mut self) -> f64 {
+        let n = self.parts.n_real;
+        self.activate_all();
+        self.wanted.clear();
+        for i in 0..n {
+            let dt = self.particle_step(i);
+            self.wanted.push(dt);
+        }
+        if self.config.limiter {
+            self.current.clear();
+            self.current.extend_from_slice(&self.wanted);
+            self.run_limiter();
+            for i in 0..n {
+                let cap = f64::from_bits(self.wake[i].load(Ordering::Relaxed));
+                self.wanted[i] = self.wanted[i].min(cap);
+            }
+        }
+        self.parts.step_length[..n].copy_from_slice(&self.wanted);
+        self.wanted.iter().fold(0.0, |a: f64, &b| a.max(b)).min(self.config.dt_max)
+    }
+
+    /// Resets the wake-up caps and runs the limiter for the active particles.
+    fn run_limiter(&mut self) {
+        let n = self.parts.n_real;
+        if self.wake.len() != n {
+            self.wake = (0..n).map(|_| Default::default()).collect();
+        }
+        for w in &self.wake {
+            w.store(f64::INFINITY.to_bits(), Ordering::Relaxed);
+        }
+        let ghosts = &self.ghosts;
+        let source = move |j: usize| ghosts.source(j, n);
+        let nb = Neighbourhood {
+            grid: &self.grid,
+            position: &self.parts.position,
+            inv_support: &self.inv_support,
+            source: &source,
+        };
+        let (active, is_active) = (&self.active, &self.is_active);
+        let (current, wanted, wake) = (&self.current, &mut self.wanted, &self.wake);
+        self.pool
+            .install(|| limiter::limit(&nb, active, is_active, current, wanted, wake));
+    }
+
+    /// One cycle of length `cycle` through every occupied time bin.
+    pub(super) fn cycle(&mut self, cycle: f64) -> Result<f64> {
+        let n = self.parts.n_real;
+        let tick = cycle / CYCLE_TICKS as f64;
+        let clock = Instant::now();
+        {
+            // every particle opens its first step of the cycle at tick 0
+            let p = &mut self.parts;
+            for i in 0..n {
+                let len = step_ticks(p.step_length[i], tick, 0);
+                p.step_begin[i] = 0;
+                p.step_end[i] = len;
+                open_kick(p, i, 0.5 * len as f64 * tick);
+            }
+        }
+        self.steps += 1;
+        self.timings.integration += clock.elapsed().as_secs_f64();
+        let mut now = 0u64;
+        loop {
+            let clock = Instant::now();
+            let next = self.parts.step_end[..n].iter().copied().min().unwrap_or(CYCLE_TICKS);
+            self.drift_and_predict(now, next, tick);
+            now = next;
+            self.check_energies("drift")?;
+            self.active.clear();
+            self.is_active.clear();
+            for i in 0..n {
+                let on = self.parts.step_end[i] == now;
+                self.is_active.push(on);
+                if on {
+                    self.active.push(i as u32);
+                }
+            }
+            self.all_active = self.active.len() == n;
+            self.timings.integration += clock.elapsed().as_secs_f64();
+            self.compute_derivatives(true)?;
+            let clock = Instant::now();
+            self.close_active(tick);
+            self.scheme.end_step(&mut self.parts);
+            self.check_energies("kick")?;
+            if now == CYCLE_TICKS {
+                self.timings.integration += clock.elapsed().as_secs_f64();
+                break;
+            }
+            self.open_active(now, tick)?;
+            self.timings.integration += clock.elapsed().as_secs_f64();
+        }
+        self.time += cycle;
+        let clock = Instant::now();
+        self.dt_next = self.plan_steps();
+        self.timings.integration += clock.elapsed().as_secs_f64();
+        self.finish_step(cycle);
+        Ok(cycle)
+    }
+
+    /// Drifts every particle from tick `now` to `next` and predicts its
+    /// velocity, energy and scheme variable there; inactive particles also
+    /// drift V and h with their velocity divergence.
+    fn drift_and_predict(&mut self, now: u64, next: u64, tick: f64) {
+        let dt = (next - now) as f64 * tick;
+        let p = &mut self.parts;
+        let inv_dim = 1.0 / D as f64;
+        for i in 0..p.n_real {
+            let (begin, end) = (p.step_begin[i], p.step_end[i]);
+            // time since the middle of the particle's step (integer differences stay exact)
+            let since_mid = ((next - begin) as f64 - 0.5 * (end - begin) as f64) * tick;
+            for k in 0..D {
+                p.position[i][k] += dt * p.velocity_half[i][k];
+                p.velocity[i][k] = p.velocity_half[i][k] + since_mid * p.acceleration[i][k];
+            }
+            self.sim_box.wrap(&mut p.position[i]);
+            p.energy[i] = p.energy_half[i] + since_mid * p.heating[i];
+            p.evolved[i] = p.evolved_half[i] + since_mid * p.evolved_rate[i];
+            if end != next {
+                let growth = (p.velocity_divergence[i] * dt).exp();
+                p.volume[i] *= growth;
+                p.h[i] *= growth.powf(inv_dim);
+            }
+        }
+    }
+
+    /// The closing half kick of every active particle (with its new forces).
+    fn close_active(&mut self, tick: f64) {
+        let p = &mut self.parts;
+        for &i in &self.active {
+            let i = i as usize;
+            let half = 0.5 * (p.step_end[i] - p.step_begin[i]) as f64 * tick;
+            for k in 0..D {
+                p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
+            }
+            p.energy[i] = p.energy_half[i] + half * p.heating[i];
+            p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+        }
+    }
+
+    /// New steps for the active particles at tick `now` (CFL, limiter,
+    /// alignment), their opening half kicks, and the limiter's wake-ups.
+    fn open_active(&mut self, now: u64, tick: f64) -> Result<()> {
+        let n = self.parts.n_real;
+        self.wanted.clear();
+        for k in 0..self.active.len() {
+            let dt = self.particle_step(self.active[k] as usize);
+            self.wanted.push(dt);
+        }
+        if self.config.limiter {
+            self.current.clear();
+            let p = &self.parts;
+            self.current.extend(
+                (0..n).map(|i| (p.step_end[i] - p.step_begin[i]) as f64 * tick),
+            );
+            self.run_limiter();
+        }
+        let limiter = self.config.limiter;
+        let p = &mut self.parts;
+        for (k, &i) in self.active.iter().enumerate() {
+            let i = i as usize;
+            let mut want = self.wanted[k];
+            if limiter {
+                want = want.min(f64::from_bits(self.wake[i].load(Ordering::Relaxed)));
+            }
+            if !(want.is_finite() && want > 0.0) || want < 0.5 * tick {
+                return Err(Error::nonphysical(format!(
+                    "particle {} needs a step of {want:e}, below the timeline's resolution \
+                     ({tick:e}; 2^-56 of the cycle)",
+                    p.id[i]
+                )));
+            }
+            let len = step_ticks(want, tick, now);
+            p.step_begin[i] = now;
+            p.step_end[i] = now + len;
+            open_kick(p, i, 0.5 * len as f64 * tick);
+        }
+        if limiter {
+            for i in 0..n {
+                if self.is_active[i] {
+                    continue;
+                }
+                let cap = f64::from_bits(self.wake[i].load(Ordering::Relaxed));
+                if !cap.is_finite() {
+                    continue;
+                }
+                let end = woken_end(now, (cap / tick).min(CYCLE_TICKS as f64) as u64);
+                if end < p.step_end[i] {
+                    // the opening kick assumed the old step: shorten it to the new one
+                    let shift = -0.5 * (p.step_end[i] - end) as f64 * tick;
+                    for c in 0..D {
+                        p.velocity_half[i][c] += shift * p.acceleration[i][c];
+                    }
+                    p.energy_half[i] += shift * p.heating[i];
+                    p.evolved_half[i] += shift * p.evolved_rate[i];
+                    p.step_end[i] = end;
+                    self.timings.wakeups += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+}
