@@ -105,8 +105,9 @@ impl<const D: usize> CellGrid<D> {
 
     #[inline]
     fn coord(&self, x: f64, k: usize) -> usize {
-        let c = ((x - self.lo[k]) * self.inv_cell_size).floor();
-        if c <= 0.0 {
+        // truncation is floor for c ≥ 1 (and avoids a libm call in portable builds)
+        let c = (x - self.lo[k]) * self.inv_cell_size;
+        if c < 1.0 {
             0
         } else {
             (c as usize).min(self.dims[k] - 1)
@@ -130,6 +131,17 @@ impl<const D: usize> CellGrid<D> {
     /// half-width `radius` around `x` (a superset of the entries within `radius`).
     #[inline]
     pub fn for_each_candidate<F: FnMut(usize)>(&self, x: &Vector<D>, radius: f64, mut visit: F) {
+        self.for_each_candidate_run(x, radius, |a, b| {
+            for &j in &self.members[a..b] {
+                visit(j as usize);
+            }
+        });
+    }
+
+    /// As [`Self::for_each_candidate`], but calls `run(a, b)` for runs of
+    /// slots: positions `a..b` of the cell-ordered entry list [`Self::slots`].
+    #[inline]
+    pub fn for_each_candidate_run<F: FnMut(usize, usize)>(&self, x: &Vector<D>, radius: f64, mut run: F) {
         let mut first = [0usize; D];
         let mut last = [0usize; D];
         for k in 0..D {
@@ -137,15 +149,15 @@ impl<const D: usize> CellGrid<D> {
             last[k] = self.coord(x[k] + radius, k);
         }
         self.for_each_row(&first, &last, |row, _| {
-            // cells along axis 0 are contiguous: visit the whole run at once
-            let (a, b) = (
-                self.offsets[row + first[0]],
-                self.offsets[row + last[0] + 1],
-            );
-            for &j in &self.members[a..b] {
-                visit(j as usize);
-            }
+            // cells along axis 0 are contiguous: the whole run at once
+            run(self.offsets[row + first[0]], self.offsets[row + last[0] + 1]);
         });
+    }
+
+    /// Every entry index in cell order: slot s holds entry `slots()[s]`.
+    #[inline]
+    pub fn slots(&self) -> &[u32] {
+        &self.members
     }
 }
 
@@ -175,9 +187,25 @@ impl<const D: usize> CellGrid<D> {
         own_support: f64,
         mut visit: F,
     ) {
+        self.for_each_pair_candidate_run(x, own_support, |a, b| {
+            for &j in &self.members[a..b] {
+                visit(j as usize);
+            }
+        });
+    }
+
+    /// As [`Self::for_each_pair_candidate`], in runs of slots (see
+    /// [`Self::for_each_candidate_run`]).
+    #[inline]
+    pub fn for_each_pair_candidate_run<F: FnMut(usize, usize)>(
+        &self,
+        x: &Vector<D>,
+        own_support: f64,
+        mut run: F,
+    ) {
         if self.max_support <= 1.25 * own_support {
             // nearly uniform supports: the whole cube is cheaper than pruning cell by cell
-            return self.for_each_candidate(x, self.max_support.max(own_support), visit);
+            return self.for_each_candidate_run(x, self.max_support.max(own_support), run);
         }
         let radius = own_support.max(self.max_support);
         let mut first = [0usize; D];
@@ -197,9 +225,7 @@ impl<const D: usize> CellGrid<D> {
                 let reach = own_support.max(self.cell_support[cell]);
                 let g = self.axis_gap(x[0], c0, 0);
                 if g * g + rest < reach * reach {
-                    for &j in &self.members[self.offsets[cell]..self.offsets[cell + 1]] {
-                        visit(j as usize);
-                    }
+                    run(self.offsets[cell], self.offsets[cell + 1]);
                 }
             }
         });

@@ -7,6 +7,8 @@
 //! exerts on i is exactly minus the force i exerts on j: momentum is
 //! conserved to round-off.
 
+use std::cell::RefCell;
+
 use rayon::prelude::*;
 
 use crate::cells::CellGrid;
@@ -86,8 +88,16 @@ impl<const D: usize> PairForm<D> for GradHForm {
     }
 }
 
-/// The gather loop for owned particle `i`.
+thread_local! {
+    /// the neighbours (index, r²) of the particle being computed
+    static NEIGHBOURS: RefCell<Vec<(u32, f64)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// The gather loop for owned particle `i`, in two phases: first the
+/// neighbours with r < max(H_i, H_j) are collected (the branchy part), then
+/// the pair terms are summed over them without data-dependent branches.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn interact<const D: usize, F: PairForm<D>>(
     i: usize,
     p: &Particles<D>,
@@ -96,33 +106,33 @@ fn interact<const D: usize, F: PairForm<D>>(
     form: &F,
     visc: &Viscosity,
     inv_support: &[f64],
+    neighbours: &mut Vec<(u32, f64)>,
 ) -> ForceResult<D> {
     let (xi, vi) = (p.position[i], p.velocity[i]);
     let (inv_i, mi) = (inv_support[i], p.mass[i]);
-    let support_i = 1.0 / inv_i;
+    neighbours.clear();
+    grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
+        let dx = sub(&xi, &p.position[j]);
+        let r2 = dot(&dx, &dx);
+        // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out i itself
+        let inv_min = inv_i.min(inv_support[j]);
+        if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
+            neighbours.push((j as u32, r2));
+        }
+    });
+    let (ci, rhoi, fi) = (p.sound_speed[i], p.density[i], p.balsara[i]);
     let mut force = [0.0; D];
     let mut heating = 0.0;
     let mut viscous_heating = 0.0;
     let mut divergence = 0.0;
-    let mut interactions = 0u32;
-    let mut vsig_max = 2.0 * p.sound_speed[i];
-    grid.for_each_pair_candidate(&xi, support_i, |j| {
-        if j == i {
-            return;
-        }
+    let mut vsig_max = 2.0 * ci;
+    for &(j, r2) in neighbours.iter() {
+        let j = j as usize;
         let dx = sub(&xi, &p.position[j]);
-        let r2 = dot(&dx, &dx);
-        // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1
-        let inv_j = inv_support[j];
-        let inv_min = inv_i.min(inv_j);
-        if r2 * inv_min * inv_min >= 1.0 || r2 == 0.0 {
-            return;
-        }
         let r = r2.sqrt();
         let rinv = 1.0 / r;
-        interactions += 1;
-        let gi = kernel.dw_dr_inv(r, inv_i) * rinv;
-        let gj = kernel.dw_dr_inv(r, inv_j) * rinv;
+        let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
+        let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
         let (mut c, mut e) = form.pair(p, i, j, gi, gj);
         let vij = sub(&vi, &p.velocity[j]);
         let vdotr = dot(&vij, &dx);
@@ -130,27 +140,26 @@ fn interact<const D: usize, F: PairForm<D>>(
         divergence -= p.volume[j] * gbar * vdotr;
         let (pi_ij, vsig) = visc.pair(
             vdotr,
-            r,
-            p.sound_speed[i],
+            rinv,
+            ci,
             p.sound_speed[j],
-            p.density[i],
+            rhoi,
             p.density[j],
-            p.balsara[i],
+            fi,
             p.balsara[j],
         );
-        if pi_ij != 0.0 {
-            // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
-            let q = mi * p.mass[j] * pi_ij * gbar;
-            c += q;
-            e += 0.5 * q;
-            viscous_heating += 0.5 * q * vdotr;
-        }
+        // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
+        // (Π_ij = 0 for receding pairs, so this adds nothing there)
+        let q = mi * p.mass[j] * pi_ij * gbar;
+        c += q;
+        e += 0.5 * q;
+        viscous_heating += 0.5 * q * vdotr;
         for k in 0..D {
             force[k] -= c * dx[k];
         }
         heating += e * vdotr;
         vsig_max = vsig_max.max(vsig);
-    });
+    }
     let mut acceleration = [0.0; D];
     for k in 0..D {
         acceleration[k] = force[k] / mi;
@@ -161,7 +170,7 @@ fn interact<const D: usize, F: PairForm<D>>(
         viscous_heating,
         velocity_divergence: divergence,
         signal_velocity: vsig_max,
-        interactions,
+        interactions: neighbours.len() as u32,
     }
 }
 
@@ -180,12 +189,19 @@ pub fn compute<const D: usize>(
     out: &mut [ForceResult<D>],
 ) {
     let pairs = out.par_iter_mut().zip(active.par_iter());
+    let nb = &NEIGHBOURS;
     match form {
         ForceForm::VolumeElement => pairs.for_each(|(o, &i)| {
-            *o = interact(i as usize, p, grid, kernel, &VolumeElementForm, visc, inv_support)
+            *o = nb.with(|b| {
+                let form = &VolumeElementForm;
+                interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+            })
         }),
         ForceForm::GradH => pairs.for_each(|(o, &i)| {
-            *o = interact(i as usize, p, grid, kernel, &GradHForm, visc, inv_support)
+            *o = nb.with(|b| {
+                let form = &GradHForm;
+                interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+            })
         }),
     }
 }

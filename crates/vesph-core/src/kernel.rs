@@ -231,6 +231,30 @@ impl Kernel {
         (c * f, (c * hinv) * df)
     }
 
+    /// (W, dW/dr) at (r, h) for a support radius given by its inverse 1/H,
+    /// without the branch at the support's edge (q is clamped to 1, where every
+    /// shape has f = f' = 0): exactly (0, 0) for r ≥ H.
+    #[inline(always)]
+    pub fn w_dw_clamped(&self, r: f64, inv_support: f64) -> (f64, f64) {
+        let q = (r * inv_support).min(1.0);
+        let (f, df) = shape_eval(self.shape, q);
+        let hinv_d = match self.dim {
+            1 => inv_support,
+            2 => inv_support * inv_support,
+            _ => inv_support * inv_support * inv_support,
+        };
+        let c = self.norm * hinv_d;
+        (c * f, (c * inv_support) * df)
+    }
+
+    /// dW/dr like [`Self::dw_dr_inv`], without the branch at the support's edge:
+    /// q is clamped to 1, where every shape's f'(1) = 0, so r ≥ H gives exactly 0.
+    /// For the force loop, where r < H holds for only one of the pair's two supports.
+    #[inline(always)]
+    pub fn dw_dr_inv_clamped(&self, r: f64, inv_support: f64) -> f64 {
+        self.w_dw_clamped(r, inv_support).1
+    }
+
     /// dW/dr at r for a support radius given by its inverse 1/H (no division).
     #[inline(always)]
     pub fn dw_dr_inv(&self, r: f64, inv_support: f64) -> f64 {
@@ -304,6 +328,25 @@ mod tests {
                 assert_eq!(k.w_dw(x * big_h, h), (0.0, 0.0));
             }
             assert!(k.w(0.0, h) > 0.0 && k.w(0.999_999 * big_h, h) >= 0.0);
+        }
+    }
+
+    #[test]
+    fn clamped_gradient_matches_and_vanishes_outside() {
+        for kind in KernelKind::ALL {
+            for dim in 1..=3 {
+                let k = Kernel::new(kind, dim);
+                for m in 0..=130 {
+                    let r = m as f64 / 100.0;
+                    let (a, b) = (k.dw_dr_inv(r, 1.0), k.dw_dr_inv_clamped(r, 1.0));
+                    assert!(a == b, "{kind:?} {dim}-D at r = {r}: {a} vs {b}");
+                    let h = 1.0 / k.support_ratio();
+                    let (w, dw) = k.w_dw(r, h);
+                    let (wc, dwc) = k.w_dw_clamped(r, 1.0);
+                    assert!((w - wc).abs() <= 1e-14 * w.abs().max(1.0) && (dw - dwc).abs() <= 1e-14 * dw.abs().max(1.0),
+                            "{kind:?} {dim}-D at r = {r}: ({w}, {dw}) vs ({wc}, {dwc})");
+                }
+            }
         }
     }
 

@@ -49,6 +49,8 @@ pub struct SmoothResult {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SmoothingReport {
     pub max_iterations: u32,
+    /// iterations summed over the particles
+    pub total_iterations: u64,
     pub max_support: f64,
 }
 
@@ -58,33 +60,62 @@ pub struct SmoothingReport {
 pub struct Reach(pub f64);
 
 thread_local! {
-    /// candidate neighbours (index, r^2) of the particle being solved
+    /// candidate neighbours (index, r) of the particle being solved
     static CANDIDATES: RefCell<Vec<(u32, f64)>> = const { RefCell::new(Vec::new()) };
 }
 
-/// y(h) and dy/dh over the candidates.
+/// What one evaluation of the sums at a trial h gives.
+#[derive(Clone, Copy, Default)]
+struct Sums {
+    /// y = Σ_j Z_j W(r_ij, h)
+    y: f64,
+    /// ∂y/∂h
+    dy: f64,
+    count: u32,
+    /// -Σ_j Z_j v_ij·∇_i W_ij and Σ_j Z_j v_ij × ∇_i W_ij (only with `FLOW`)
+    div: f64,
+    curl: [f64; 3],
+}
+
+/// The sums over the candidates at h; with `FLOW` also the velocity
+/// divergence and curl. No data-dependent branches: candidates beyond the
+/// support add exactly zero.
 #[inline]
-fn smoothed_and_derivative(
+fn sums<const D: usize, const FLOW: bool>(
     kernel: &Kernel,
     h: f64,
+    i: usize,
+    parts: &Particles<D>,
     cands: &[(u32, f64)],
-    weight: &[f64],
-) -> (f64, f64, u32) {
-    let support2 = (kernel.support_ratio() * h).powi(2);
+) -> Sums {
+    let support = kernel.support_ratio() * h;
+    let inv_support = 1.0 / support;
     let dim = kernel.dim() as f64;
-    let (mut y, mut dy, mut count) = (0.0, 0.0, 0u32);
-    for &(j, r2) in cands {
-        if r2 < support2 {
-            let r = r2.sqrt();
-            let z = weight[j as usize];
-            let (w, dw) = kernel.w_dw(r, h);
-            y += z * w;
-            // ∂W/∂h = -(D W + r ∂W/∂r) / h
-            dy -= z * (dim * w + r * dw);
-            count += 1;
+    let (xi, vi) = (parts.position[i], parts.velocity[i]);
+    let mut s = Sums::default();
+    for &(j, r) in cands {
+        let j = j as usize;
+        let z = parts.weight[j];
+        let (w, dw) = kernel.w_dw_clamped(r, inv_support);
+        s.y += z * w;
+        // ∂W/∂h = -(D W + r ∂W/∂r) / h
+        s.dy -= z * (dim * w + r * dw);
+        s.count += (r < support) as u32;
+        if FLOW {
+            let dx = sub(&xi, &parts.position[j]);
+            let vij = sub(&vi, &parts.velocity[j]);
+            // ∇_i W = (dW/dr / r) dx; the particle itself (r = 0) adds nothing
+            let g = if r > 0.0 { z * dw / r } else { 0.0 };
+            // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (notes [18])
+            s.div -= g * dot(&vij, &dx);
+            let c = cross(&vij, &dx);
+            for k in 0..3 {
+                s.curl[k] += g * c[k];
+            }
         }
     }
-    (y, dy / h, count)
+    s.dy /= h;
+    s
 }
 
 /// Solves one particle; `cands` is a scratch buffer.
@@ -104,6 +135,10 @@ fn solve_one<const D: usize>(
     let mut h = parts.h[i];
     let mut radius = 0.0;
     let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
+    // evaluate the flow terms with the sums once h is expected to be the last
+    let mut last = s.fixed_h;
+    // Newton converges quadratically: a step this small leaves an error far below the tolerance
+    let final_step = s.tolerance.sqrt();
     for it in 0..s.max_iterations {
         if gamma_k * h > reach.0 {
             return Err(Error {
@@ -114,41 +149,39 @@ fn solve_one<const D: usize>(
         if gamma_k * h > radius {
             // (re)gather candidates with some slack
             radius = 1.1 * gamma_k * h;
+            let radius2 = radius * radius;
             cands.clear();
             grid.for_each_candidate(&xi, radius, |j| {
                 let d = sub(&xi, &parts.position[j]);
                 let r2 = dot(&d, &d);
-                if r2 < radius * radius {
-                    cands.push((j as u32, r2));
+                if r2 < radius2 {
+                    cands.push((j as u32, r2.sqrt()));
                 }
             });
         }
-        let (y, dy, count) = smoothed_and_derivative(kernel, h, cands, &parts.weight);
-        if count == 0 || y <= 0.0 {
+        let sm = if last {
+            sums::<D, true>(kernel, h, i, parts, cands)
+        } else {
+            sums::<D, false>(kernel, h, i, parts, cands)
+        };
+        let (y, dy) = (sm.y, sm.dy);
+        if sm.count == 0 || y <= 0.0 {
             return Err(Error::nonphysical(format!(
                 "particle {} has no weight inside its support (y = {y:e}); weights must be positive",
                 parts.id[i]
             )));
         }
-        if s.fixed_h {
-            return Ok(finish(i, parts, kernel, h, y, dy, count, 1, cands));
+        let h_target = s.eta * (zi / y).powf(1.0 / D as f64);
+        if s.fixed_h || (h_target / h - 1.0).abs() < s.tolerance {
+            let sm = if last {
+                sm
+            } else {
+                sums::<D, true>(kernel, h, i, parts, cands)
+            };
+            return Ok(finish::<D>(h, &sm, it as u32 + 1));
         }
         let hd = h.powi(D as i32);
         let g = y * hd - target;
-        let h_target = s.eta * (zi / y).powf(1.0 / D as f64);
-        if (h_target / h - 1.0).abs() < s.tolerance {
-            return Ok(finish(
-                i,
-                parts,
-                kernel,
-                h,
-                y,
-                dy,
-                count,
-                it as u32 + 1,
-                cands,
-            ));
-        }
         if g < 0.0 {
             lo = lo.max(h);
         } else {
@@ -157,7 +190,7 @@ fn solve_one<const D: usize>(
         let dg = hd / h * (D as f64 * y + h * dy);
         let newton = h - g / dg;
         // accept Newton's step inside the bracket and within a factor 2 of h
-        h = if newton.is_finite()
+        let h_new = if newton.is_finite()
             && newton > lo
             && newton < hi
             && newton < 2.0 * h
@@ -170,6 +203,8 @@ fn solve_one<const D: usize>(
             // no upper bracket yet: step towards the fixed point, at most doubling
             h_target.min(2.0 * h).max(h * 1.0001)
         };
+        last = (h_new / h - 1.0).abs() < final_step;
+        h = h_new;
     }
     Err(Error::solver(format!(
         "smoothing length of particle {} did not converge in {} iterations (h = {h:.6e}, \
@@ -178,46 +213,19 @@ fn solve_one<const D: usize>(
     )))
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The particle's result from the sums at its final h.
 #[inline]
-fn finish<const D: usize>(
-    i: usize,
-    parts: &Particles<D>,
-    kernel: &Kernel,
-    h: f64,
-    y: f64,
-    dy: f64,
-    count: u32,
-    iterations: u32,
-    cands: &[(u32, f64)],
-) -> SmoothResult {
-    let support2 = (kernel.support_ratio() * h).powi(2);
-    let (xi, vi) = (parts.position[i], parts.velocity[i]);
-    let mut div = 0.0;
-    let mut curl = [0.0; 3];
-    for &(j, r2) in cands {
-        let j = j as usize;
-        if r2 < support2 && r2 > 0.0 {
-            let r = r2.sqrt();
-            let dx = sub(&xi, &parts.position[j]);
-            let vij = sub(&vi, &parts.velocity[j]);
-            let g = parts.weight[j] * kernel.dw_dr(r, h) / r;
-            // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (notes [18])
-            div -= g * dot(&vij, &dx);
-            let c = cross(&vij, &dx);
-            for k in 0..3 {
-                curl[k] += g * c[k];
-            }
-        }
-    }
-    let grad_h = 1.0 / (1.0 + h * dy / (D as f64 * y));
+fn finish<const D: usize>(h: f64, s: &Sums, iterations: u32) -> SmoothResult {
+    let y = s.y;
+    let grad_h = 1.0 / (1.0 + h * s.dy / (D as f64 * y));
+    let c = s.curl;
     SmoothResult {
         h,
         smoothed: y,
         grad_h,
-        div_v: div / y,
-        curl_v: (curl[0] * curl[0] + curl[1] * curl[1] + curl[2] * curl[2]).sqrt() / y,
-        neighbours: count,
+        div_v: s.div / y,
+        curl_v: (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() / y,
+        neighbours: s.count,
         iterations,
     }
 }
@@ -272,6 +280,7 @@ pub fn solve<const D: usize>(
         parts.curl_v[i] = r.curl_v;
         parts.neighbours[i] = r.neighbours;
         report.max_iterations = report.max_iterations.max(r.iterations);
+        report.total_iterations += r.iterations as u64;
         report.max_support = report.max_support.max(gamma_k * r.h);
     }
     Ok(report)

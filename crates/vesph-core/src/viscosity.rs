@@ -15,13 +15,14 @@ pub struct Viscosity {
 impl Viscosity {
     /// Π_ij = -(α/2) v_sig w_ij / ρ̄_ij for approaching pairs (w_ij = v_ij·r_ij/r < 0),
     /// scaled by the mean Balsara factor; Monaghan (1997) eq. 4.2, Springel (2005) eq. 14.
-    /// Returns (Π_ij, v_sig_ij). Symmetric in i and j bit for bit.
+    /// Returns (Π_ij, v_sig_ij); Π_ij = 0 for receding pairs, without a branch.
+    /// `rinv` is 1/r_ij. Symmetric in i and j bit for bit.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub fn pair(
         &self,
         vdotr: f64,
-        r: f64,
+        rinv: f64,
         ci: f64,
         cj: f64,
         rhoi: f64,
@@ -29,11 +30,8 @@ impl Viscosity {
         fi: f64,
         fj: f64,
     ) -> (f64, f64) {
-        let w = if vdotr < 0.0 { vdotr / r } else { 0.0 };
+        let w = vdotr.min(0.0) * rinv;
         let vsig = ci + cj - self.beta * w;
-        if w == 0.0 || self.alpha == 0.0 {
-            return (0.0, vsig);
-        }
         let rho_mean = 0.5 * (rhoi + rhoj);
         let switch = 0.5 * (fi + fj);
         (-0.5 * self.alpha * vsig * w / rho_mean * switch, vsig)
