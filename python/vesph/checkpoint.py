@@ -25,9 +25,11 @@ def checkpoint_dir(out) -> Path:
 def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: float, problem) -> Path:
     """Writes OUT/checkpoints/checkpoint_STEPS.hdf5 atomically; returns its path."""
     d = checkpoint_dir(out)
-    d.mkdir(parents=True, exist_ok=True)
-    state = engine.state()
+    state = engine.state()  # gathered over the ranks; rank 0 writes
     path = d / f"checkpoint_{state['steps']:010d}.hdf5"
+    if getattr(engine, "rank", 0) != 0:
+        return path
+    d.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name("." + path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         g = f.create_group("State")

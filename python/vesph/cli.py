@@ -46,9 +46,14 @@ def cmd_run(args) -> int:
     else:
         params = _params_for(args.target, args)
         result = run(params, quiet=args.quiet)
+    from .parallel import SIZE, is_root
+
+    if not is_root():
+        return 0
     p = result.problem
+    ranks = f" on {SIZE} MPI ranks" if SIZE > 1 else ""
     print(f"{p.name}: {p.dim}-D, {len(result.arrays['masses'])} particles, scheme {params['scheme.name']}, "
-          f"t = {result.time:g} in {result.steps} steps ({result.wall_seconds:.1f} s)")
+          f"t = {result.time:g} in {result.steps} steps ({result.wall_seconds:.1f} s{ranks})")
     print(f"relative energy change {result.energy_drift:+.3e}")
     if result.l1:
         print(f"L1 errors over |x| < {p.window}:  rho {result.l1['rho']:.5f}  v {result.l1['v']:.5f}  "

@@ -22,9 +22,9 @@ from .snapshot import read_snapshot, snapshot_path, write_snapshot
 
 
 def _engine_module():
-    from . import _engine
+    from . import parallel
 
-    return _engine
+    return parallel
 
 
 def kernel_for(params: Params) -> str:
@@ -90,12 +90,20 @@ def make_engine(problem: Problem, params: Params):
     )
 
 
+def root_of(engine) -> bool:
+    """Whether this process writes the run's files (rank 0 of an MPI run, or the only process)."""
+    return getattr(engine, "rank", 0) == 0
+
+
 def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: dict):
     """Writes the engine's state as a snapshot, with the solver diagnostics of its last step in the
     header; `flat` is the parameters to record (Params.as_flat_dict with the kernel resolved)."""
     rep = engine.solver_report()
+    arrays = engine.arrays()  # every rank takes part in gathering; rank 0 writes
+    if getattr(engine, "rank", 0) != 0:
+        return Path(path)
     return write_snapshot(
-        path, engine.arrays(), time=engine.time, dim=problem.dim, box_lo=problem.box_lo,
+        path, arrays, time=engine.time, dim=problem.dim, box_lo=problem.box_lo,
         box_hi=problem.box_hi, periodic=problem.periodic, scheme=engine.scheme, kernel=engine.kernel,
         gamma=params["hydro.gamma"], params=flat,
         extra_header={"Step": engine.steps, "SolverIterations": rep["solver_iterations"],
@@ -137,8 +145,10 @@ class StepLog:
     COLUMNS = ("step", "time", "dt", "h_iterations", "solver_iterations", "solver_residual",
                "kinetic", "internal", "energy", "energy_drift", "momentum_x", "momentum_y", "momentum_z")
 
-    def __init__(self, path: Path, e0: float, resume_step: Optional[int] = None):
-        self.path, self.e0 = path, e0
+    def __init__(self, path: Path, e0: float, resume_step: Optional[int] = None, enabled: bool = True):
+        self.path, self.e0, self.enabled = path, e0, enabled
+        if not enabled:
+            return
         if resume_step is not None and path.exists():
             # drop the rows of steps taken after the checkpoint we resume from
             lines = path.read_text().splitlines(keepends=True)
@@ -148,6 +158,8 @@ class StepLog:
             path.write_text(",".join(self.COLUMNS) + "\n")
 
     def append(self, rows: dict) -> None:
+        if not self.enabled:
+            return
         n = len(rows["step"])
         if n == 0:
             return
@@ -250,10 +262,11 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
         problem = problem or build_problem(params)
         engine = make_engine(problem, params)
         out = Path(out_dir or params["output.dir"])
-        out.mkdir(parents=True, exist_ok=True)
-        for stale in list(out.glob("snapshot_*.hdf5")) + list((out / "checkpoints").glob("checkpoint_*.hdf5")):
-            stale.unlink()
-        (out / "parameters_used.yml").write_text(params.to_yaml())
+        if root_of(engine):
+            out.mkdir(parents=True, exist_ok=True)
+            for stale in list(out.glob("snapshot_*.hdf5")) + list((out / "checkpoints").glob("checkpoint_*.hdf5")):
+                stale.unlink()
+            (out / "parameters_used.yml").write_text(params.to_yaml())
         first, e0 = 1, engine.totals()["energy"]
     flat = params.as_flat_dict()
     flat["hydro.kernel"] = engine.kernel
@@ -266,8 +279,10 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     n_out = params["output.snapshots"]
     every = params["output.checkpoint_every"]
     minutes = params["output.checkpoint_minutes"]
-    log = StepLog(out / "steps.csv", e0, resume_step=engine.steps if resume is not None else None)
-    progress = Progress(t_end, quiet)
+    root = root_of(engine)
+    log = StepLog(out / "steps.csv", e0, resume_step=engine.steps if resume is not None else None,
+                  enabled=root)
+    progress = Progress(t_end, quiet or not root)
     start = wallclock.perf_counter()
     last_checkpoint = start
     caught = []
@@ -300,6 +315,11 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                     written.append(snapshot(k))
                 due = (every and engine.steps % every == 0) or \
                       (minutes and wallclock.perf_counter() - last_checkpoint >= 60.0 * minutes)
+                if hasattr(engine, "anywhere"):
+                    # the ranks agree, so that all of them write and stop together
+                    due = engine.anywhere(bool(due))
+                    if engine.anywhere(bool(caught)) and not caught:
+                        caught.append("SIGTERM")
                 if caught or due:
                     path = write_checkpoint(out, engine, params_yaml=params_yaml,
                                             next_snapshot=k + 1 if reached else k, e0=e0, problem=problem)
@@ -316,7 +336,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     result = RunResult(problem=problem, out_dir=out, arrays=arrays, time=engine.time, steps=engine.steps,
                        wall_seconds=wall, snapshots=written, totals=totals,
                        energy_drift=(totals["energy"] - e0) / abs(e0))
-    if problem.exact is not None:
+    if problem.exact is not None and root:
         f = tube_fields(arrays)
         result.l1 = profile_l1(f["x"], f, problem.exact(f["x"], engine.time), problem.window)
         (out / "errors.json").write_text(json.dumps({"time": engine.time, "scheme": engine.scheme,

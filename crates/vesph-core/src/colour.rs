@@ -10,6 +10,7 @@
 //! any particle order, the notes' red-black SOR generalised to scattered
 //! particles.
 
+use crate::comm::Comm;
 use crate::geometry::{SimBox, Vector};
 
 #[derive(Clone, Debug, Default)]
@@ -24,12 +25,17 @@ pub struct ColourCells {
 }
 
 impl ColourCells {
-    /// Bins `positions` (owned particles) into coloured cells of edge at least `min_cell`.
+    /// Bins `positions` (owned particles) into coloured cells of edge at least
+    /// `min_cell`. The grid is the same on every rank (non-periodic extents
+    /// are reduced over `comm`), and each cell lists its particles by `ids`,
+    /// so a sweep visits them in the same order however they are stored.
     pub fn build<const D: usize>(
         &mut self,
         positions: &[Vector<D>],
+        ids: &[u64],
         sim_box: &SimBox<D>,
         min_cell: f64,
+        comm: &dyn Comm,
     ) {
         let mut lo = [0.0; D];
         let mut size = [1.0; D];
@@ -43,6 +49,7 @@ impl ColourCells {
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
                         (a.min(x[k]), b.max(x[k]))
                     });
+                let (a, b) = (comm.min_f64(a), comm.max_f64(b));
                 (a, (b - a).max(1e-300))
             };
             let mut nc = ((extent / min_cell.max(1e-300)).floor() as usize).clamp(1, 1 << 20);
@@ -64,6 +71,9 @@ impl ColourCells {
             idx as u32
         }));
         counting_sort(&self.cell_of, ncells, &mut self.offsets, &mut self.members);
+        for c in 0..ncells {
+            self.members[self.offsets[c]..self.offsets[c + 1]].sort_unstable_by_key(|&i| ids[i as usize]);
+        }
         let colour_of = |c: usize| {
             let (mut rest, mut colour) = (c, 0usize);
             for k in 0..D {
@@ -121,7 +131,8 @@ mod tests {
         }
         let radius = 0.11; // 9 cells along x become 8, 6 along y stay 6
         let mut cc = ColourCells::default();
-        cc.build(&pts, &b, radius);
+        let ids: Vec<u64> = (0..pts.len() as u64).collect();
+        cc.build(&pts, &ids, &b, radius, &crate::comm::Serial);
         let mut where_ = vec![(0usize, 0usize); pts.len()];
         for colour in 0..4 {
             for &c in cc.cells_of(colour) {

@@ -1,32 +1,102 @@
 //! Ghosts: the one mechanism by which particles outside this process's own
 //! set enter the neighbour passes.
 //!
-//! A ghost is a copy of an owned particle laid after the owned entries of
-//! [`Particles`]. Periodic images are ghosts with a shift of a whole box
-//! length; copies received from other MPI ranks will be ghosts filled by a
-//! message instead of a local copy. Passes never write ghosts: after a pass
-//! changes a field, [`GhostLayer::refresh`] copies it to them again.
+//! A ghost is a copy of a particle laid after the owned entries of
+//! [`Particles`]: first the periodic images of this rank's own particles
+//! (copied locally), then the copies other MPI ranks send (periodic images
+//! or not), filled from a message. Passes never write ghosts: after a pass
+//! changes a field, [`GhostLayer::refresh`] (every field) or
+//! [`GhostLayer::copy_field`] (one) brings the copies up to date, locally and
+//! through the [`Comm`], so a pass never knows where a neighbour lives.
 
-use crate::geometry::SimBox;
+use std::sync::{Arc, Mutex};
+
+use crate::comm::{Comm, Serial};
+use crate::geometry::{SimBox, Vector};
 use crate::particles::{GhostOrigin, Particles};
 
-/// The current ghost set: one origin per ghost entry, and the margin it covers.
-#[derive(Clone, Debug, Default)]
+/// Message buffers, reused between exchanges.
+#[derive(Default)]
+struct Buffers {
+    send: Vec<Vec<f64>>,
+    recv: Vec<f64>,
+    counts: Vec<usize>,
+}
+
+/// The current ghost set and how to refresh it.
 pub struct GhostLayer<const D: usize> {
+    /// periodic images of owned particles, one origin per local ghost
     pub origins: Vec<GhostOrigin<D>>,
-    /// every point within this distance outside a periodic face has its images
+    /// every point within this distance of a rank's particles has its ghosts
     pub margin: f64,
+    comm: Arc<dyn Comm>,
+    /// per rank: the owned particles (index, periodic shift) it receives from here
+    sends: Vec<Vec<(u32, Vector<D>)>>,
+    /// ghosts received from other ranks (after the local images)
+    remote: usize,
+    buffers: Mutex<Buffers>,
+}
+
+impl<const D: usize> Default for GhostLayer<D> {
+    fn default() -> Self {
+        GhostLayer::with_comm(Arc::new(Serial))
+    }
 }
 
 impl<const D: usize> GhostLayer<D> {
-    /// Lays down periodic images of every owned particle within `margin` of a
-    /// periodic face (several images where `margin` exceeds the box length).
+    pub fn with_comm(comm: Arc<dyn Comm>) -> Self {
+        GhostLayer {
+            origins: Vec::new(),
+            margin: 0.0,
+            comm,
+            sends: Vec::new(),
+            remote: 0,
+            buffers: Mutex::new(Buffers::default()),
+        }
+    }
+
+    pub fn comm(&self) -> &dyn Comm {
+        self.comm.as_ref()
+    }
+
+    /// Lays down the ghosts for supports up to `margin`: periodic images of
+    /// owned particles within `margin` of a periodic face, and copies of the
+    /// owned particles (or their images) within `margin` of another rank's
+    /// particles' bounding box.
     pub fn build(&mut self, parts: &mut Particles<D>, sim_box: &SimBox<D>, margin: f64) {
         parts.truncate_ghosts();
         self.origins.clear();
         self.margin = margin;
-        if !sim_box.periodic.iter().any(|&p| p) {
+        self.remote = 0;
+        let (me, size) = (self.comm.rank(), self.comm.size());
+        if !sim_box.periodic.iter().any(|&p| p) && size == 1 {
             return;
+        }
+        // every rank's bounding box, widened by the margin
+        let mut boxes: Vec<(Vector<D>, Vector<D>)> = Vec::new();
+        if size > 1 {
+            let mut mine = vec![f64::INFINITY; D];
+            mine.extend(std::iter::repeat_n(f64::NEG_INFINITY, D));
+            for x in &parts.position[..parts.n_real] {
+                for k in 0..D {
+                    mine[k] = mine[k].min(x[k]);
+                    mine[D + k] = mine[D + k].max(x[k]);
+                }
+            }
+            let all = self.comm.gather_all(&mine);
+            boxes = (0..size)
+                .map(|r| {
+                    let w = &all[2 * D * r..2 * D * (r + 1)];
+                    (
+                        std::array::from_fn(|k| w[k] - margin),
+                        std::array::from_fn(|k| w[D + k] + margin),
+                    )
+                })
+                .collect();
+        }
+        self.sends.resize_with(size, Vec::new);
+        for s in &mut self.sends {
+            s.clear();
         }
         // per axis, the range of image numbers a coordinate can need
         let mut reach = [0i64; D];
@@ -42,19 +112,22 @@ impl<const D: usize> GhostLayer<D> {
                 counter[k] = -reach[k];
             }
             loop {
-                if counter.iter().any(|&c| c != 0) {
-                    let mut shift = [0.0; D];
-                    let mut inside = true;
-                    for k in 0..D {
-                        shift[k] = counter[k] as f64 * sim_box.length(k);
-                        let xs = x[k] + shift[k];
-                        if xs < sim_box.lo[k] - margin || xs >= sim_box.hi[k] + margin {
-                            inside = false;
-                            break;
-                        }
-                    }
-                    if inside {
-                        self.origins.push(GhostOrigin { source: i, shift });
+                let mut shift = [0.0; D];
+                let mut xs = x;
+                for k in 0..D {
+                    shift[k] = counter[k] as f64 * sim_box.length(k);
+                    xs[k] += shift[k];
+                }
+                if counter.iter().any(|&c| c != 0)
+                    && (0..D).all(|k| {
+                        xs[k] >= sim_box.lo[k] - margin && xs[k] < sim_box.hi[k] + margin
+                    })
+                {
+                    self.origins.push(GhostOrigin { source: i, shift });
+                }
+                for (r, (lo, hi)) in boxes.iter().enumerate() {
+                    if r != me && (0..D).all(|k| xs[k] >= lo[k] && xs[k] <= hi[k]) {
+                        self.sends[r].push((i as u32, shift));
                     }
                 }
                 // next image number (odometer over the axes)
@@ -78,12 +151,50 @@ impl<const D: usize> GhostLayer<D> {
         for o in &self.origins {
             parts.push_ghost(o.source, &o.shift);
         }
+        if size > 1 {
+            let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+            let b = &mut *b;
+            self.pack(parts, &mut b.send, |p, i, shift, out| p.pack_visible(i, shift, out));
+            self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
+            let mut at = 0;
+            while at < b.recv.len() {
+                at += parts.push_visible(&b.recv[at..]);
+                self.remote += 1;
+            }
+        }
     }
 
-    /// Copies the current owned values into every ghost.
-    #[inline]
+    /// Fills one message per rank with `put` for every particle it receives.
+    fn pack(
+        &self,
+        parts: &mut Particles<D>,
+        send: &mut Vec<Vec<f64>>,
+        mut put: impl FnMut(&mut Particles<D>, usize, &Vector<D>, &mut Vec<f64>),
+    ) {
+        send.resize_with(self.sends.len(), Vec::new);
+        for (r, list) in self.sends.iter().enumerate() {
+            let out = &mut send[r];
+            out.clear();
+            for &(i, shift) in list {
+                put(parts, i as usize, &shift, out);
+            }
+        }
+    }
+
+    /// Brings every ghost's fields up to date from its owner.
     pub fn refresh(&self, parts: &mut Particles<D>) {
         parts.refresh_ghosts(&self.origins);
+        if self.comm.size() > 1 {
+            let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+            let b = &mut *b;
+            self.pack(parts, &mut b.send, |p, i, shift, out| p.pack_visible(i, shift, out));
+            self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
+            let (mut at, mut d) = (0, parts.n_real + self.origins.len());
+            while at < b.recv.len() {
+                at += parts.unpack_visible(d, &b.recv[at..]);
+                d += 1;
+            }
+        }
     }
 
     /// Copies one per-entry array's owned values into its ghost entries.
@@ -91,9 +202,22 @@ impl<const D: usize> GhostLayer<D> {
         for (g, o) in self.origins.iter().enumerate() {
             field[n_real + g] = field[o.source];
         }
+        if self.comm.size() > 1 {
+            let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+            let b = &mut *b;
+            b.send.resize_with(self.sends.len(), Vec::new);
+            for (r, list) in self.sends.iter().enumerate() {
+                b.send[r].clear();
+                b.send[r].extend(list.iter().map(|&(i, _)| field[i as usize]));
+            }
+            self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
+            let first = n_real + self.origins.len();
+            field[first..first + b.recv.len()].copy_from_slice(&b.recv);
+        }
     }
 
-    /// The owned particle behind entry `j` (itself when `j` is owned).
+    /// The owned particle behind entry `j` (itself when `j` is owned). Panics
+    /// for a ghost from another rank, which has no local source.
     #[inline]
     pub fn source(&self, j: usize, n_real: usize) -> usize {
         if j < n_real {
@@ -103,11 +227,25 @@ impl<const D: usize> GhostLayer<D> {
         }
     }
 
+    /// Where entry j's current value is read: its owned source for a local
+    /// periodic image (so an in-place sweep sees its own updates), the entry
+    /// itself for an owned particle or a ghost from another rank (refreshed by
+    /// [`Self::copy_field`]).
+    #[inline]
+    pub fn resolve(&self, j: usize, n_real: usize) -> usize {
+        if j < n_real || j >= n_real + self.origins.len() {
+            j
+        } else {
+            self.origins[j - n_real].source
+        }
+    }
+
+    /// Ghost entries, local and remote.
     pub fn len(&self) -> usize {
-        self.origins.len()
+        self.origins.len() + self.remote
     }
 
     pub fn is_empty(&self) -> bool {
-        self.origins.is_empty()
+        self.len() == 0
     }
 }

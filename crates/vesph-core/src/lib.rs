@@ -7,6 +7,10 @@
 
 pub mod cells;
 pub mod colour;
+pub mod comm;
+#[cfg(feature = "mpi")]
+pub mod comm_mpi;
+pub mod domain;
 pub mod eos;
 pub mod error;
 pub mod force;

@@ -309,4 +309,119 @@ impl<const D: usize> Particles<D> {
         for_each_copied_field!(self, v => apply(v, order));
         for_each_owned_field!(self, v => apply(v, order));
     }
+
+    /// Appends entry i's position (shifted) and neighbour-visible fields to `out`.
+    pub fn pack_visible(&mut self, i: usize, shift: &Vector<D>, out: &mut Vec<f64>) {
+        let mut x = self.position[i];
+        for k in 0..D {
+            x[k] += shift[k];
+        }
+        x.put(out);
+        for_each_copied_field!(self, v => v[i].put(out));
+    }
+
+    /// Writes a packed ghost into entry `d`; returns the words read.
+    pub fn unpack_visible(&mut self, d: usize, w: &[f64]) -> usize {
+        let mut at = 0;
+        self.position[d] = Words::take(w, &mut at);
+        for_each_copied_field!(self, v => v[d] = Words::take(w, &mut at));
+        at
+    }
+
+    /// Appends a ghost entry from packed words; returns the words read.
+    pub fn push_visible(&mut self, w: &[f64]) -> usize {
+        let mut at = 0;
+        self.position.push(Words::take(w, &mut at));
+        for_each_copied_field!(self, v => v.push(Words::take(w, &mut at)));
+        at
+    }
+
+    /// Appends owned particle i, every field, to `out` (for migration).
+    pub fn pack_owned(&mut self, i: usize, out: &mut Vec<f64>) {
+        self.pack_visible(i, &[0.0; D], out);
+        for_each_owned_field!(self, v => v[i].put(out));
+    }
+
+    /// Appends an owned particle from packed words (no ghosts may be present);
+    /// returns the words read.
+    pub fn push_owned(&mut self, w: &[f64]) -> usize {
+        debug_assert_eq!(self.len(), self.n_real);
+        let mut at = self.push_visible(w);
+        for_each_owned_field!(self, v => v.push(Words::take(w, &mut at)));
+        self.n_real += 1;
+        at
+    }
+
+    /// Keeps the owned particles with `keep[i]` (no ghosts may be present).
+    pub fn retain_owned(&mut self, keep: &[bool]) {
+        fn apply<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut k = 0;
+            v.retain(|_| {
+                k += 1;
+                keep[k - 1]
+            });
+        }
+        debug_assert_eq!(self.len(), self.n_real);
+        apply(&mut self.position, keep);
+        for_each_copied_field!(self, v => apply(v, keep));
+        for_each_owned_field!(self, v => apply(v, keep));
+        self.n_real = self.position.len();
+    }
 }
+
+/// A field value as f64 words in a message (integers bit for bit).
+pub trait Words: Sized {
+    fn put(&self, out: &mut Vec<f64>);
+    fn take(w: &[f64], at: &mut usize) -> Self;
+}
+
+impl Words for f64 {
+    #[inline]
+    fn put(&self, out: &mut Vec<f64>) {
+        out.push(*self);
+    }
+    #[inline]
+    fn take(w: &[f64], at: &mut usize) -> Self {
+        *at += 1;
+        w[*at - 1]
+    }
+}
+
+impl Words for u64 {
+    #[inline]
+    fn put(&self, out: &mut Vec<f64>) {
+        out.push(f64::from_bits(*self));
+    }
+    #[inline]
+    fn take(w: &[f64], at: &mut usize) -> Self {
+        *at += 1;
+        w[*at - 1].to_bits()
+    }
+}
+
+impl Words for u32 {
+    #[inline]
+    fn put(&self, out: &mut Vec<f64>) {
+        out.push(f64::from_bits(*self as u64));
+    }
+    #[inline]
+    fn take(w: &[f64], at: &mut usize) -> Self {
+        *at += 1;
+        w[*at - 1].to_bits() as u32
+    }
+}
+
+impl<const D: usize> Words for [f64; D] {
+    #[inline]
+    fn put(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(self);
+    }
+    #[inline]
+    fn take(w: &[f64], at: &mut usize) -> Self {
+        let mut x = [0.0; D];
+        x.copy_from_slice(&w[*at..*at + D]);
+        *at += D;
+        x
+    }
+}
+

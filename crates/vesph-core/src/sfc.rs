@@ -15,6 +15,30 @@ fn morton_key<const D: usize>(cell: [u64; D]) -> u64 {
     key
 }
 
+/// Morton keys of `points` over the fixed bounds `lo..hi` (the same curve on
+/// every rank), with `KEY_BITS` significant bits.
+pub fn morton_keys<const D: usize>(points: &[Vector<D>], lo: &Vector<D>, hi: &Vector<D>) -> Vec<u64> {
+    let bits = 63 / D as u32;
+    let scale = (1u64 << bits) as f64;
+    points
+        .iter()
+        .map(|x| {
+            let mut cell = [0u64; D];
+            for k in 0..D {
+                let extent = (hi[k] - lo[k]).max(1e-300);
+                let s = ((x[k] - lo[k]) / extent * scale).floor();
+                cell[k] = s.clamp(0.0, scale - 1.0) as u64;
+            }
+            morton_key(cell)
+        })
+        .collect()
+}
+
+/// Significant bits of a Morton key in D dimensions.
+pub fn key_bits(dim: usize) -> u32 {
+    (63 / dim as u32) * dim as u32
+}
+
 /// The permutation that sorts `points` along a Morton curve over their bounding box.
 pub fn morton_order<const D: usize>(points: &[Vector<D>], sim_box: &SimBox<D>) -> Vec<usize> {
     let mut lo = sim_box.lo;

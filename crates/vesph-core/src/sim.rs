@@ -8,9 +8,12 @@
 mod individual;
 
 use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::cells::CellGrid;
+use crate::comm::{Comm, Serial};
+use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
 use crate::error::{Error, ErrorKind, Result};
 use crate::force::{self, ForceResult};
@@ -167,6 +170,9 @@ pub struct Simulation<const D: usize> {
     current: Vec<f64>,
     wake: Vec<AtomicU64>,
     pool: rayon::ThreadPool,
+    /// the other ranks (one process: [`Serial`]) and this rank's stretch of the curve
+    comm: Arc<dyn Comm>,
+    domain: Domain,
     pub time: f64,
     pub steps: u64,
     dt_next: f64,
@@ -239,7 +245,19 @@ impl<const D: usize> Simulation<D> {
     /// Validates the initial conditions, orders them along the space-filling
     /// curve and computes the first volumes and forces.
     pub fn new(ic: InitialState<D>, config: Config) -> Result<Self> {
+        Self::with_comm(ic, config, Arc::new(Serial))
+    }
+
+    /// As [`Self::new`], on the ranks of `comm`: every rank passes the same
+    /// (whole) initial conditions and keeps its own stretch of the curve.
+    pub fn with_comm(ic: InitialState<D>, config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
         validate_config(&config)?;
+        if comm.is_parallel() && config.individual_steps {
+            return Err(Error::invalid(
+                "individual time steps are not available with several MPI ranks yet; \
+                 set time.individual_steps: false",
+            ));
+        }
         let n = ic.position.len();
         if n == 0 {
             return Err(Error::invalid("the initial conditions hold no particles"));
@@ -304,6 +322,13 @@ impl<const D: usize> Simulation<D> {
             .map(|(m, u)| m * u)
             .collect();
         let mut parts = Particles::from_state(ic.position, ic.velocity, ic.mass, energy, h, id);
+        let mut domain = Domain::default();
+        if comm.is_parallel() {
+            let (d, keep) = Domain::initial(&parts.position, &b, comm.as_ref());
+            parts.retain_owned(&keep);
+            domain = d;
+        }
+        let n = parts.n_real;
         let order = sfc::morton_order(&parts.position, &b);
         parts.permute(&order);
 
@@ -318,7 +343,7 @@ impl<const D: usize> Simulation<D> {
             eos: config.eos.build(config.gamma),
             scheme: config.scheme.build::<D>(),
             config,
-            ghosts: GhostLayer::default(),
+            ghosts: GhostLayer::with_comm(comm.clone()),
             grid: CellGrid::default(),
             smooth_scratch: Vec::with_capacity(n),
             force_scratch: vec![ForceResult::default(); n],
@@ -326,10 +351,13 @@ impl<const D: usize> Simulation<D> {
             active: Vec::with_capacity(n),
             is_active: Vec::with_capacity(n),
             all_active: false,
-            wanted: Vec::with_capacity(n),
-            current: Vec::with_capacity(n),
-            wake: (0..n).map(|_| AtomicU64::new(0)).collect(),
+            // the limiter's scratch is only allocated when individual steps use it
+            wanted: Vec::new(),
+            current: Vec::new(),
+            wake: Vec::new(),
             pool,
+            comm,
+            domain,
             time: 0.0,
             steps: 0,
             dt_next: 0.0,
@@ -401,9 +429,26 @@ impl<const D: usize> Simulation<D> {
         self.force_scratch.resize(n, ForceResult::default());
         self.parts.step_begin.resize(n, 0);
         self.parts.step_end.resize(n, 0);
-        self.wake = (0..n).map(|_| AtomicU64::new(0)).collect();
+        self.wake.clear();
         self.all_active = false;
         Ok(())
+    }
+
+    /// After the owned arrays were replaced by a whole (every-rank) set, as a
+    /// checkpoint read on every rank is: keeps this rank's stretch of the curve.
+    pub fn keep_own_share(&mut self) {
+        if !self.comm.is_parallel() {
+            return;
+        }
+        self.parts.truncate_ghosts();
+        let (d, keep) = Domain::initial(&self.parts.position, &self.sim_box, self.comm.as_ref());
+        self.parts.retain_owned(&keep);
+        self.domain = d;
+        let order = sfc::morton_order(&self.parts.position, &self.sim_box);
+        self.parts.permute(&order);
+        let n = self.parts.n_real;
+        self.force_scratch.resize(n, ForceResult::default());
+        self.all_active = false;
     }
 
     /// The scheme's run-time name.
@@ -428,9 +473,34 @@ impl<const D: usize> Simulation<D> {
     /// Largest support radius over owned particles.
     fn max_support(&self) -> f64 {
         let g = self.kernel.support_ratio();
-        self.parts.h[..self.parts.n_real]
+        let local = self.parts.h[..self.parts.n_real]
             .iter()
-            .fold(0.0f64, |a, &h| a.max(g * h))
+            .fold(0.0f64, |a, &h| a.max(g * h));
+        self.comm.max_f64(local)
+    }
+
+    /// An error on any rank becomes an error on every rank (so that none
+    /// waits in a collective for one that has stopped).
+    fn collective<T>(&self, r: Result<T>) -> Result<T> {
+        if !self.comm.is_parallel() {
+            return r;
+        }
+        match (self.comm.any(r.is_err()), r) {
+            (true, Ok(_)) => Err(Error::nonphysical(
+                "another MPI rank stopped with an error (see its message)",
+            )),
+            (_, r) => r,
+        }
+    }
+
+    /// Number of particles over all ranks.
+    pub fn global_len(&self) -> usize {
+        self.comm.sum_f64(self.parts.n_real as f64) as usize
+    }
+
+    /// The ranks this simulation runs on.
+    pub fn comm(&self) -> &dyn Comm {
+        self.comm.as_ref()
     }
 
     /// Marks every owned particle active (the global step, and synchronisation points).
@@ -497,7 +567,8 @@ impl<const D: usize> Simulation<D> {
         self.last_volume_report = report;
         self.timings.solver_iterations += report.solver_iterations as u64;
         let clock = Instant::now();
-        self.update_thermodynamics()
+        let thermo = self.update_thermodynamics();
+        self.collective(thermo)
             .map_err(|e| e.context(where_("equation-of-state")))?;
         self.ghosts.refresh(&mut self.parts);
         let gamma_k = self.kernel.support_ratio();
@@ -511,15 +582,21 @@ impl<const D: usize> Simulation<D> {
         out.resize(active.len(), ForceResult::default());
         self.pool
             .install(|| force::compute(p, grid, kernel, form, visc, inv, active, out));
+        let bad = self
+            .force_scratch
+            .iter()
+            .zip(&self.active)
+            .find(|(r, _)| !(r.acceleration.iter().all(|a| a.is_finite()) && r.heating.is_finite()));
+        let bad = match bad {
+            Some((_, &i)) => Err(Error::nonphysical(format!(
+                "acceleration or heating of particle {} is not finite",
+                self.parts.id[i as usize]
+            ))),
+            None => Ok(()),
+        };
+        self.collective(bad).map_err(|e| e.context(where_("force")))?;
         for (r, &i) in self.force_scratch.iter().zip(&self.active) {
             let i = i as usize;
-            if !(r.acceleration.iter().all(|a| a.is_finite()) && r.heating.is_finite()) {
-                return Err(Error::nonphysical(format!(
-                    "acceleration or heating of particle {} is not finite",
-                    self.parts.id[i]
-                ))
-                .context(where_("force")));
-            }
             self.parts.acceleration[i] = r.acceleration;
             self.parts.heating[i] = r.heating;
             self.parts.viscous_heating[i] = r.viscous_heating;
@@ -571,7 +648,8 @@ impl<const D: usize> Simulation<D> {
         if let Some(dt) = self.config.fixed_dt {
             return dt;
         }
-        (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)))
+        let local = (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
+        self.comm.min_f64(local)
     }
 
     /// Owned particle i's own step: C h_i / v_sig,i, and ½ U_i / |dU_i/dt| when cooling.
@@ -593,6 +671,15 @@ impl<const D: usize> Simulation<D> {
             && self.steps % self.config.resort_every == 0
         {
             self.parts.truncate_ghosts();
+            if self.comm.is_parallel() {
+                // particles that left this rank's stretch of the curve move on
+                self.domain
+                    .migrate(&mut self.parts, &self.sim_box, self.comm.as_ref());
+                self.all_active = false;
+                self.activate_all();
+                let n = self.parts.n_real;
+                self.force_scratch.resize(n, ForceResult::default());
+            }
             let order = sfc::morton_order(&self.parts.position[..self.parts.n_real], &self.sim_box);
             self.parts.permute(&order);
         }
@@ -674,6 +761,11 @@ impl<const D: usize> Simulation<D> {
     }
 
     fn check_energies(&self, pass: &str) -> Result<()> {
+        let r = self.check_energies_here(pass);
+        self.collective(r)
+    }
+
+    fn check_energies_here(&self, pass: &str) -> Result<()> {
         let p = &self.parts;
         for i in 0..p.n_real {
             let u = p.energy[i];
@@ -730,6 +822,15 @@ impl<const D: usize> Simulation<D> {
             }
             t.kinetic += 0.5 * m * v2;
             t.internal += p.energy[i];
+        }
+        if self.comm.is_parallel() {
+            let mut v = vec![t.mass, t.kinetic, t.internal];
+            v.extend_from_slice(&t.momentum);
+            self.comm.sum(&mut v);
+            t.mass = v[0];
+            t.kinetic = v[1];
+            t.internal = v[2];
+            t.momentum.copy_from_slice(&v[3..]);
         }
         t
     }

@@ -197,11 +197,11 @@ fn build<const D: usize>(
         id: ids.as_ref().map(|a| a.as_array().to_vec()),
         sim_box: SimBox::new(fixed("box_lo", box_lo)?, fixed("box_hi", box_hi)?, periodic),
     };
-    Simulation::new(ic, config).map_err(to_py)
+    Simulation::with_comm(ic, config, comm()).map_err(to_py)
 }
 
 /// An SPH simulation held by the engine.
-#[pyclass(module = "vesph._engine")]
+#[pyclass(module = "vesph._engine", subclass)]
 struct Engine {
     inner: Inner,
 }
@@ -518,8 +518,34 @@ impl Engine {
             let scheme_state: Vec<f64> = item("scheme_state")?.extract()?;
             s.restore_clock_and_scheme_state(item("time")?.extract()?, item("steps")?.extract()?,
                 item("dt_next")?.extract()?, &scheme_state).map_err(to_py)?;
+            // a checkpoint holds every rank's particles: keep this rank's
+            s.keep_own_share();
         });
         Ok(())
+    }
+
+    /// Every rank's `words`, concatenated in rank order (the identity on one process).
+    fn gather_words<'py>(&self, py: Python<'py>, words: PyReadonlyArray1<f64>) -> Bound<'py, PyArray1<f64>> {
+        let w = words.as_array().to_vec();
+        let out = dispatch!(&self.inner, s => s.comm().gather_all(&w));
+        out.into_pyarray(py)
+    }
+
+    /// Number of ranks the engine runs on.
+    #[getter]
+    fn ranks(&self) -> usize {
+        dispatch!(&self.inner, s => s.comm().size())
+    }
+
+    /// This process's rank.
+    #[getter]
+    fn rank(&self) -> usize {
+        dispatch!(&self.inner, s => s.comm().rank())
+    }
+
+    /// Particles over every rank.
+    fn global_len(&self) -> usize {
+        dispatch!(&self.inner, s => s.global_len())
     }
 
     /// Zeroes the pass timings.
@@ -540,9 +566,60 @@ impl Engine {
     }
 }
 
+/// The communicator engines run on: MPI_COMM_WORLD when this build has MPI,
+/// MPI is initialised and there are several ranks; otherwise one process.
+fn comm() -> std::sync::Arc<dyn vesph_core::comm::Comm> {
+    #[cfg(feature = "mpi")]
+    {
+        use vesph_core::comm::Comm;
+        if vesph_core::comm_mpi::active() && vesph_core::comm_mpi::Mpi.size() > 1 {
+            return std::sync::Arc::new(vesph_core::comm_mpi::Mpi);
+        }
+    }
+    std::sync::Arc::new(vesph_core::comm::Serial)
+}
+
+/// Whether this build of the engine has MPI (cargo feature `mpi`).
+#[pyfunction]
+fn mpi_compiled() -> bool {
+    cfg!(feature = "mpi")
+}
+
+/// Initialises MPI (unless something else already has); returns whether MPI
+/// is usable. Without the `mpi` feature: False.
+#[pyfunction]
+fn mpi_init() -> bool {
+    #[cfg(feature = "mpi")]
+    {
+        vesph_core::comm_mpi::init()
+    }
+    #[cfg(not(feature = "mpi"))]
+    {
+        false
+    }
+}
+
+/// Calls MPI_Finalize if mpi_init initialised MPI (idempotent).
+#[pyfunction]
+fn mpi_finalize() {
+    #[cfg(feature = "mpi")]
+    vesph_core::comm_mpi::finalize();
+}
+
+/// (rank, size) of this process (0, 1 without MPI).
+#[pyfunction]
+fn mpi_rank_size() -> (usize, usize) {
+    let c = comm();
+    (c.rank(), c.size())
+}
+
 #[pymodule]
 fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
+    m.add_function(wrap_pyfunction!(mpi_compiled, m)?)?;
+    m.add_function(wrap_pyfunction!(mpi_init, m)?)?;
+    m.add_function(wrap_pyfunction!(mpi_finalize, m)?)?;
+    m.add_function(wrap_pyfunction!(mpi_rank_size, m)?)?;
     m.add(
         "KERNELS",
         KernelKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>(),

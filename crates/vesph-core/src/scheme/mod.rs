@@ -19,7 +19,7 @@ pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
 
 use crate::cells::CellGrid;
 use crate::eos::EquationOfState;
-use crate::error::Result;
+use crate::error::{Error, ErrorKind, Result};
 use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::Kernel;
@@ -68,10 +68,12 @@ pub struct DensityPass<'a, const D: usize> {
 }
 
 impl<const D: usize> DensityPass<'_, D> {
-    /// Refreshes ghosts, then solves h and y for the current weights Z.
+    /// Refreshes ghosts, then solves h and y for the current weights Z. Every
+    /// rank returns the same outcome: the largest support anywhere, or an
+    /// error if any rank failed (so that none waits for the others).
     pub fn smooth(&mut self) -> Result<SmoothingReport> {
         self.ghosts.refresh(self.parts);
-        smoothing::solve(
+        let outcome = smoothing::solve(
             self.parts,
             self.grid,
             self.kernel,
@@ -79,7 +81,37 @@ impl<const D: usize> DensityPass<'_, D> {
             self.reach,
             self.active,
             self.scratch,
-        )
+        );
+        let comm = self.ghosts.comm();
+        if !comm.is_parallel() {
+            return outcome;
+        }
+        // [failed, too narrow, wanted reach, max support]
+        let mut v = [0.0; 4];
+        match &outcome {
+            Ok(r) => v[3] = r.max_support,
+            Err(e) if e.kind == ErrorKind::GhostsTooNarrow => {
+                v[1] = 1.0;
+                v[2] = e.message.parse().unwrap_or(0.0);
+            }
+            Err(_) => v[0] = 1.0,
+        }
+        comm.max(&mut v);
+        match outcome {
+            Err(e) if e.kind != ErrorKind::GhostsTooNarrow => Err(e),
+            _ if v[0] > 0.0 => Err(Error::solver(
+                "the smoothing-length solve failed on another rank (see its message)",
+            )),
+            _ if v[1] > 0.0 => Err(Error {
+                kind: ErrorKind::GhostsTooNarrow,
+                message: format!("{}", v[2]),
+            }),
+            Ok(mut r) => {
+                r.max_support = v[3];
+                Ok(r)
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// Sets V = Z / y for every particle of the pass (notes [14]-[16]).

@@ -150,20 +150,34 @@ impl PressurePower {
         self.y_old.clear();
         self.y_old.extend_from_slice(&pass.parts.smoothed[..n]);
         let mut best = (f64::INFINITY, 0u32);
+        let comm = pass.ghosts.comm();
         for it in 1..=self.s.max_iterations {
             let p = &mut *pass.parts;
+            let mut bad = None;
             for i in 0..n {
                 // Z_i = y_i V(p = y_i^(1/α), U_i)   [29], [31]
                 let y = self.y_old[i];
                 let z = y * eos.volume_for_pressure(y.powf(1.0 / alpha), p.energy[i]);
                 if !(z.is_finite() && z > 0.0) {
+                    bad = Some((i, y, z));
+                    break;
+                }
+                p.weight[i] = z;
+            }
+            // every rank stops together
+            if comm.any(bad.is_some()) {
+                let Some((i, y, z)) = bad else {
+                    return Err(Error::solver(format!(
+                        "pa iteration diverged at iteration {it} on another rank; use scheme.relaxation: log"
+                    )));
+                };
+                {
                     return Err(Error::solver(format!(
                         "pa iteration diverged at iteration {it}: weight Z of particle {} became {z:e} \
                          (y = {y:e}, alpha = {alpha}, relaxation {:?}); use scheme.relaxation: log",
                         p.id[i], self.s.relaxation
                     )));
                 }
-                p.weight[i] = z;
             }
             // y ← Σ_j Z_j W_ij with h_i = η (Z_i / y_i)^(1/D)   [32]
             let relaxation = self.s.relaxation;
@@ -188,6 +202,7 @@ impl PressurePower {
                     Relaxation::Plain => y_sum,
                 };
             }
+            let residual = comm.max_f64(if residual.is_nan() { f64::INFINITY } else { residual });
             report.solver_iterations = it;
             report.solver_residual = residual;
             if residual < self.s.tolerance {
@@ -265,6 +280,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                         p.volume[i] = pressure;
                         p_max = p_max.max(pressure);
                     }
+                    let p_max = pass.ghosts.comm().max_f64(p_max);
                     if !(p_max > 0.0) {
                         return Err(Error::invalid(
                             "pa needs positive pressures, and every initial pressure is <= 0",

@@ -109,12 +109,15 @@ impl VolumeScheme {
         }
     }
 
-    /// One SOR sweep in cell-parity order (see [`crate::colour`]).
-    fn sor_sweep<const D: usize>(&self, pass: &mut DensityPass<'_, D>, omega: f64) {
+    /// One SOR sweep in cell-parity order (see [`crate::colour`]), each cell's
+    /// particles in ID order. With several MPI ranks a cell may straddle two
+    /// ranks; each then sweeps its own part, seeing the other's values as of
+    /// the previous colour.
+    fn sor_sweep<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>, omega: f64) {
         let n = pass.parts.n_real;
-        let shared = Shared(pass.parts.volume.as_mut_ptr());
         let ghosts = pass.ghosts;
         for colour in 0..(1usize << D) {
+            let shared = Shared(pass.parts.volume.as_mut_ptr());
             self.colours.cells_of(colour).par_iter().for_each(|&c| {
                 let shared = shared;
                 for &i in self.colours.members(c as usize) {
@@ -123,27 +126,29 @@ impl VolumeScheme {
                     // have an even count along periodic axes, so every neighbour
                     // of i (through a periodic image or not) is owned by i's own
                     // cell, swept by this thread in sequence, or by a cell of
-                    // another colour, not written during this colour. No entry
-                    // is read while another thread writes it.
+                    // another colour, not written during this colour (ghosts
+                    // from other ranks are only written between colours). No
+                    // entry is read while another thread writes it.
                     let (off, diag) = self
                         .rows
-                        .row(i, |j| unsafe { *shared.0.add(ghosts.source(j, n)) });
+                        .row(i, |j| unsafe { *shared.0.add(ghosts.resolve(j, n)) });
                     unsafe {
                         let v = shared.0.add(i);
                         *v = (1.0 - omega) * *v + omega * (1.0 - off) / diag;
                     }
                 }
             });
+            // the next colour reads this one's new values, wherever they live
+            let p = &mut *pass.parts;
+            pass.ghosts.copy_field(&mut p.volume, n);
         }
-        let p = &mut *pass.parts;
-        pass.ghosts.copy_field(&mut p.volume, n);
     }
 
     /// `out_i = (A x)_i` for the owned particles.
     fn product<const D: usize>(&self, pass: &DensityPass<'_, D>, x: &[f64], out: &mut [f64]) {
         let (ghosts, n) = (pass.ghosts, pass.parts.n_real);
-        out.par_iter_mut().enumerate().for_each(|(i, o)| {
-            let (off, diag) = self.rows.row(i, |j| x[ghosts.source(j, n)]);
+        out[..n].par_iter_mut().enumerate().for_each(|(i, o)| {
+            let (off, diag) = self.rows.row(i, |j| x[ghosts.resolve(j, n)]);
             *o = off + diag * x[i];
         });
     }
@@ -154,8 +159,9 @@ impl VolumeScheme {
     /// Returns the iterations taken.
     fn cg<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>) -> u32 {
         let n = pass.parts.n_real;
+        let comm = pass.ghosts.comm();
         self.cg_r.resize(n, 0.0);
-        self.cg_p.resize(n, 0.0);
+        self.cg_p.resize(pass.parts.len(), 0.0);
         self.cg_ap.resize(n, 0.0);
         let mut ap = std::mem::take(&mut self.cg_ap);
         self.product(pass, &pass.parts.volume, &mut ap);
@@ -164,24 +170,25 @@ impl VolumeScheme {
             self.cg_r[i] = 1.0 - self.cg_ap[i];
             self.cg_p[i] = self.cg_r[i];
         }
-        let mut rr: f64 = self.cg_r.iter().map(|r| r * r).sum();
+        let mut rr: f64 = comm.sum_f64(self.cg_r.iter().map(|r| r * r).sum());
         let mut it = 0;
         while it < self.s.max_sweeps {
-            let worst = self.cg_r.iter().fold(0.0f64, |a, r| a.max(r.abs()));
+            let worst = comm.max_f64(self.cg_r.iter().fold(0.0f64, |a, r| a.max(r.abs())));
             if rr == 0.0 || (it >= self.s.sweeps && worst <= 0.5 * self.s.tolerance) {
                 break;
             }
+            pass.ghosts.copy_field(&mut self.cg_p, n);
             let mut ap = std::mem::take(&mut self.cg_ap);
             self.product(pass, &self.cg_p, &mut ap);
             self.cg_ap = ap;
-            let pap: f64 = (0..n).map(|i| self.cg_p[i] * self.cg_ap[i]).sum();
+            let pap: f64 = comm.sum_f64((0..n).map(|i| self.cg_p[i] * self.cg_ap[i]).sum());
             let a = rr / pap;
             let p = &mut *pass.parts;
             for i in 0..n {
                 p.volume[i] += a * self.cg_p[i];
                 self.cg_r[i] -= a * self.cg_ap[i];
             }
-            let rr_new: f64 = self.cg_r.iter().map(|r| r * r).sum();
+            let rr_new: f64 = comm.sum_f64(self.cg_r.iter().map(|r| r * r).sum());
             let b = rr_new / rr;
             rr = rr_new;
             for i in 0..n {
@@ -201,7 +208,7 @@ impl VolumeScheme {
         self.residual.resize(n, 0.0);
         let rows = &self.rows;
         self.residual.par_iter_mut().enumerate().for_each(|(i, r)| {
-            let (off, diag) = rows.row(i, |j| v[ghosts.source(j, n)]);
+            let (off, diag) = rows.row(i, |j| v[ghosts.resolve(j, n)]);
             *r = off + diag * v[i] - 1.0;
         });
         let mut worst = (0.0f64, 0usize);
@@ -210,7 +217,9 @@ impl VolumeScheme {
                 worst = (r.abs(), i);
             }
         }
-        worst
+        // every rank decides on the largest residual anywhere (NaN counts as infinite)
+        let local = if worst.0.is_finite() { worst.0 } else { f64::INFINITY };
+        (ghosts.comm().max_f64(local), worst.1)
     }
 
     /// The Balsara inputs with the solved volumes: (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i), |∇×v|_i.
@@ -223,7 +232,7 @@ impl VolumeScheme {
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, out)| {
-                *out = rows.divergence_curl(view, i, |j| view.parts.volume[ghosts.source(j, n)]);
+                *out = rows.divergence_curl(view, i, |j| view.parts.volume[ghosts.resolve(j, n)]);
             });
         let p = &mut *pass.parts;
         for (i, &(div, curl, count)) in self.divcurl.iter().enumerate() {
@@ -274,9 +283,11 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
                 p.volume[i] = 1.0 / p.smoothed[i];
             }
         }
-        let max_support = pass.parts.h[..n]
-            .iter()
-            .fold(0.0f64, |a, &h| a.max(gamma_k * h));
+        let max_support = pass.ghosts.comm().max_f64(
+            pass.parts.h[..n]
+                .iter()
+                .fold(0.0f64, |a, &h| a.max(gamma_k * h)),
+        );
         if max_support > pass.reach.0 {
             return Err(Error {
                 kind: ErrorKind::GhostsTooNarrow,
@@ -287,8 +298,9 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         pass.ghosts.refresh(pass.parts);
         self.rows.build(pass, max_support);
         if let VolumeSolver::Sor { .. } = self.s.solver {
+            let p = &pass.parts;
             self.colours
-                .build(&pass.parts.position[..n], pass.sim_box, max_support);
+                .build(&p.position[..n], &p.id[..n], pass.sim_box, max_support, pass.ghosts.comm());
         }
         let (sweeps, (residual, worst)) = match self.s.solver {
             VolumeSolver::Sor { omega } => {
@@ -314,8 +326,14 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         report.solver_residual = residual;
         self.balsara_inputs(pass);
         let p = &mut *pass.parts;
-        for i in 0..n {
-            if !(p.volume[i] > 0.0) {
+        let bad = (0..n).find(|&i| !(p.volume[i] > 0.0));
+        if pass.ghosts.comm().any(bad.is_some()) {
+            let Some(i) = bad else {
+                return Err(Error::solver(
+                    "volume scheme: a particle on another rank has V <= 0 (see that rank's message)",
+                ));
+            };
+            {
                 return Err(Error::solver(format!(
                     "volume scheme: particle {} has V = {:e} after {sweeps} sweeps; the particles are too \
                      disordered for Σ_j V_j W_ij = 1 (try a Wendland kernel or a larger hydro.eta)",

@@ -1,0 +1,45 @@
+"""One run for test_mpi.py, launched as `mpirun -n N python mpi_case.py ...` (or
+plainly, for the serial reference): PROBLEM DIM RESOLUTION SCHEME[:SOLVER] STEPS OUT.
+
+Takes STEPS global steps and writes the particle arrays, sorted by ID, and the
+time to OUT (.npz) from rank 0. With CHECKPOINT_AT, the run stops there,
+writes a checkpoint, and a new engine resumed from it takes the rest.
+"""
+
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from vesph import Simulation
+from vesph.parallel import RANK
+
+
+def main(problem, dim, resolution, scheme, steps, out):
+    name, _, solver = scheme.partition(":")
+    extra = {"scheme_solver": solver} if solver else {}
+    sim = Simulation.from_problem(problem, dim=int(dim), resolution=int(resolution), scheme=name, threads=1,
+                                  **extra)
+    split = int(os.environ.get("CHECKPOINT_AT", "0"))
+    engine = sim.engine
+    for k in range(int(steps)):
+        if split and k == split:
+            from vesph.checkpoint import write_checkpoint
+            from vesph.run import resume_state
+
+            # every rank writes into the directory rank 0 names (rank 0 writes the file)
+            out_dir = os.environ["CHECKPOINT_DIR"]
+            write_checkpoint(out_dir, engine, params_yaml=sim.params.to_yaml(), next_snapshot=1,
+                             e0=engine.totals()["energy"], problem=sim.problem)
+            engine.gather_words(np.zeros(1))  # every rank waits for the file
+            engine = resume_state(out_dir)[2]
+        engine.step()
+    a = engine.arrays()
+    order = np.argsort(a["ids"])
+    if RANK == 0:
+        np.savez(out, time=engine.time, **{k: np.asarray(v)[order] for k, v in a.items()})
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:7])

@@ -1,0 +1,119 @@
+"""MPI runs (an engine built with the cargo feature `mpi`, docs/mpi.md) against
+the serial run: 3-D Sod and 2-D Kelvin-Helmholtz on 2 and 4 ranks (4
+oversubscribed on 2 cores), for every scheme, past the re-sort at step 32
+where particles migrate between ranks; and a restart under MPI.
+
+Summation order differs with the decomposition, so the runs agree to
+round-off, not bit for bit: 1e-10 relative. The volume scheme's default SOR
+sweeps a cell that straddles two ranks in two halves, so there it agrees to
+its solver tolerance (see docs/mpi.md); with CG it agrees to round-off on
+Kelvin-Helmholtz.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vesph import _engine
+
+HERE = Path(__file__).parent
+CASE = str(HERE / "mpi_case.py")
+HAVE_MPI = _engine.mpi_compiled() and shutil.which("mpirun") is not None
+if not HAVE_MPI and os.environ.get("CI"):
+    # CI builds the engine with MPI (.ci/run): a skipped MPI suite there is a failure
+    raise RuntimeError("CI must build vesph with MPI (pip install . -C build-args=--features=mpi) and install mpirun")
+pytestmark = pytest.mark.skipif(not HAVE_MPI, reason="engine built without the mpi feature, or no mpirun")
+
+STEPS = 34  # past the re-sort (and migration) at step 32
+CASES = {"sod-3d": ("sod", 3, 12), "kh-2d": ("kh", 2, 32)}
+FIELDS = ("positions", "velocities", "internal_energies", "smoothing_lengths", "densities", "volumes")
+
+
+def env():
+    # os.environ, not the C-level environment: an MPI singleton in this process leaves
+    # PMIx variables there that would confuse a nested mpirun
+    e = dict(os.environ)
+    e.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1",
+             RAYON_NUM_THREADS="1")
+    return e
+
+
+def launch(ranks, case, scheme, out, extra_env=None):
+    problem, dim, res = CASES[case]
+    args = [str(problem), str(dim), str(res), scheme, str(STEPS), str(out)]
+    if ranks:
+        cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none", sys.executable, CASE, *args]
+    else:
+        cmd = [sys.executable, CASE, *args]
+    e = env()
+    e.update(extra_env or {})
+    r = subprocess.run(cmd, capture_output=True, text=True, env=e, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+    return np.load(out)
+
+
+_serial = {}
+
+
+def serial(case, scheme, tmp_path):
+    if (case, scheme) not in _serial:
+        _serial[case, scheme] = launch(0, case, scheme, tmp_path / f"serial-{case}-{scheme}.npz")
+    return _serial[case, scheme]
+
+
+def worst_difference(a, b):
+    """The largest relative difference of the time and of any field (over its largest value)."""
+    assert np.array_equal(a["ids"], b["ids"])
+    return max(abs(float(a["time"]) / float(b["time"]) - 1), *(float(np.abs(a[k] - b[k]).max() / np.abs(a[k]).max()) for k in FIELDS))
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("scheme", ["ssph", "disph", "pa"])
+def test_mpi_run_matches_the_serial_run(scheme, case, ranks, tmp_path):
+    ref = serial(case, scheme, tmp_path)
+    got = launch(ranks, case, scheme, tmp_path / "mpi.npz")
+    assert worst_difference(ref, got) < 1e-10
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
+def test_volume_scheme_with_cg_matches_the_serial_run(ranks, tmp_path):
+    ref = serial("kh-2d", "volume:cg", tmp_path)
+    got = launch(ranks, "kh-2d", "volume:cg", tmp_path / "mpi.npz")
+    assert worst_difference(ref, got) < 1e-10
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_volume_scheme_with_sor_agrees_to_its_tolerance(case, tmp_path):
+    ref = serial(case, "volume", tmp_path)
+    got = launch(2, case, "volume", tmp_path / "mpi.npz")
+    # SOR's Gauss-Seidel order differs inside cells cut by a rank boundary: the
+    # solutions differ by about the solver tolerance (1e-3), not by round-off
+    assert worst_difference(ref, got) < 1e-2
+
+
+def test_restart_under_mpi_continues_the_run(tmp_path):
+    ref = launch(2, "sod-3d", "disph", tmp_path / "straight.npz")
+    got = launch(2, "sod-3d", "disph", tmp_path / "resumed.npz",
+                 {"CHECKPOINT_AT": "20", "CHECKPOINT_DIR": str(tmp_path / "ck")})
+    assert worst_difference(ref, got) < 1e-10
+
+
+def test_vesph_run_under_mpirun_writes_one_snapshot_set(tmp_path):
+    out = tmp_path / "run"
+    cmd = ["mpirun", "-n", "2", "--bind-to", "none", sys.executable, "-m", "vesph.cli", "run", "sod",
+           "--set", "problem.resolution=100", "--set", "output.snapshots=2", "--set", "output.plot=false",
+           "--out", str(out), "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.count("L1 errors") == 1 and "on 2 MPI ranks" in r.stdout  # rank 0 reports, once
+    import h5py
+
+    with h5py.File(out / "snapshot_0002.hdf5") as f:
+        ids = f["PartType0/ParticleIDs"][()]
+        assert len(ids) == f["Header"].attrs["NumPart_Total"][0] and np.all(np.diff(ids.astype(np.int64)) > 0)
