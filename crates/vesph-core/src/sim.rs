@@ -26,6 +26,22 @@ use crate::sfc;
 use crate::smoothing::{Reach, SmoothResult, SmoothingSettings};
 use crate::viscosity::Viscosity;
 
+/// U + ΔU, or U exp(ΔU / U) where the linear step would take U below half
+/// its value. Strong cooling is p dV work, proportional to U (dU/dt =
+/// -(γ-1) U ∇·v for an ideal gas), whose exact solution is that exponential:
+/// it stays positive where an explicit kick would go through zero. Normal
+/// steps (ΔU > -U/2) are the plain kick, so conservation is untouched there;
+/// the kicks that take this form are counted (`PassTimings::energy_limited`).
+/// Returns (new U, whether the exponential form was used).
+#[inline]
+pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
+    if du < -0.5 * u && u > 0.0 {
+        (u * (du / u).exp(), true)
+    } else {
+        (u + du, false)
+    }
+}
+
 /// Run settings of the engine (the parameter file's physics and time keys).
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -133,6 +149,8 @@ pub struct PassTimings {
     pub substeps: u64,
     /// steps cut short by the limiter's wake-up
     pub wakeups: u64,
+    /// closing kicks that took the exponential form of [`advance_energy`]
+    pub energy_limited: u64,
     pub steps: u64,
 }
 
@@ -717,7 +735,7 @@ impl<const D: usize> Simulation<D> {
                 self.sim_box.wrap(&mut p.position[i]);
                 let uh = p.energy[i] + half * p.heating[i];
                 p.energy_half[i] = uh;
-                p.energy[i] = uh + half * p.heating[i];
+                p.energy[i] = advance_energy(uh, half * p.heating[i]).0;
                 // the scheme's own variable, kicked and predicted the same way
                 let zh = p.evolved[i] + half * p.evolved_rate[i];
                 p.evolved_half[i] = zh;
@@ -735,7 +753,9 @@ impl<const D: usize> Simulation<D> {
                 for k in 0..D {
                     p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
                 }
-                p.energy[i] = p.energy_half[i] + half * p.heating[i];
+                let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
+                p.energy[i] = u;
+                self.timings.energy_limited += limited as u64;
                 p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
             }
         }
@@ -833,5 +853,23 @@ impl<const D: usize> Simulation<D> {
             t.momentum.copy_from_slice(&v[3..]);
         }
         t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::advance_energy;
+
+    #[test]
+    fn energy_kick_is_linear_unless_it_would_halve_u_and_never_goes_negative() {
+        // an ordinary kick is the plain one, bit for bit (conservation untouched)
+        assert_eq!(advance_energy(2.0, -0.7), (2.0 - 0.7, false));
+        assert_eq!(advance_energy(2.0, 5.0), (7.0, false));
+        // strong cooling: the exact solution of dU/dt = -k U, positive however large the step
+        for du in [-1.5, -10.0, -1e3] {
+            let (u, limited) = advance_energy(2.0, du);
+            assert!(limited && u > 0.0 && u < 1.0, "{du}: {u}");
+            assert!((u - 2.0 * (du / 2.0f64).exp()).abs() < 1e-15);
+        }
     }
 }

@@ -459,6 +459,7 @@ impl Engine {
             d.set_item("particle_updates", t.particle_updates)?;
             d.set_item("substeps", t.substeps)?;
             d.set_item("wakeups", t.wakeups)?;
+            d.set_item("energy_limited", t.energy_limited)?;
             d.set_item("steps", t.steps)?;
         });
         Ok(d)

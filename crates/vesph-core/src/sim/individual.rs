@@ -22,7 +22,7 @@
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use super::Simulation;
+use super::{advance_energy, Simulation};
 use crate::error::{Error, Result};
 use crate::limiter::{self, Neighbourhood};
 use crate::particles::Particles;
@@ -157,7 +157,7 @@ impl<const D: usize> Simulation<D> {
                 p.velocity[i][k] = p.velocity_half[i][k] + since_mid * p.acceleration[i][k];
             }
             self.sim_box.wrap(&mut p.position[i]);
-            p.energy[i] = p.energy_half[i] + since_mid * p.heating[i];
+            p.energy[i] = advance_energy(p.energy_half[i], since_mid * p.heating[i]).0;
             p.evolved[i] = p.evolved_half[i] + since_mid * p.evolved_rate[i];
             if end != next {
                 let growth = (p.velocity_divergence[i] * dt).exp();
@@ -176,7 +176,9 @@ impl<const D: usize> Simulation<D> {
             for k in 0..D {
                 p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
             }
-            p.energy[i] = p.energy_half[i] + half * p.heating[i];
+            let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
+            p.energy[i] = u;
+            self.timings.energy_limited += limited as u64;
             p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
         }
     }
