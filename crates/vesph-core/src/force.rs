@@ -174,9 +174,50 @@ fn interact<const D: usize, F: PairForm<D>>(
     }
 }
 
+/// Where the pass writes each active particle's results: straight into the
+/// owned particle arrays (no scratch copy), which the pass does not read.
+pub struct Outputs<const D: usize> {
+    acceleration: *mut Vector<D>,
+    heating: *mut f64,
+    viscous_heating: *mut f64,
+    velocity_divergence: *mut f64,
+    signal_velocity: *mut f64,
+}
+
+// SAFETY: every task writes the slots of its own particle only (see `compute`).
+unsafe impl<const D: usize> Sync for Outputs<D> {}
+unsafe impl<const D: usize> Send for Outputs<D> {}
+
+impl<const D: usize> Outputs<D> {
+    /// The result arrays of `p` (take this before borrowing `p` for the pass).
+    pub fn of(p: &mut Particles<D>) -> Self {
+        Outputs {
+            acceleration: p.acceleration.as_mut_ptr(),
+            heating: p.heating.as_mut_ptr(),
+            viscous_heating: p.viscous_heating.as_mut_ptr(),
+            velocity_divergence: p.velocity_divergence.as_mut_ptr(),
+            signal_velocity: p.signal_velocity.as_mut_ptr(),
+        }
+    }
+
+    /// # Safety
+    /// `i` is an owned particle no other task writes, and the pass reads none of these fields.
+    unsafe fn write(&self, i: usize, r: &ForceResult<D>) {
+        unsafe {
+            *self.acceleration.add(i) = r.acceleration;
+            *self.heating.add(i) = r.heating;
+            *self.viscous_heating.add(i) = r.viscous_heating;
+            *self.velocity_divergence.add(i) = r.velocity_divergence;
+            *self.signal_velocity.add(i) = r.signal_velocity;
+        }
+    }
+}
+
 /// Computes accelerations, dU/dt and signal velocities of the owned particles
-/// `active` into `out` (one entry each). `inv_support[j]` is 1/H_j for every
-/// entry, and the grid's per-cell supports must have been set from it.
+/// `active` (distinct indices) into their arrays through `out`, which must
+/// come from [`Outputs::of`] on `p`; returns the pair interactions.
+/// `inv_support[j]` is 1/H_j for every entry, and the grid's per-cell
+/// supports must have been set from it.
 #[allow(clippy::too_many_arguments)]
 pub fn compute<const D: usize>(
     p: &Particles<D>,
@@ -186,22 +227,35 @@ pub fn compute<const D: usize>(
     visc: &Viscosity,
     inv_support: &[f64],
     active: &[u32],
-    out: &mut [ForceResult<D>],
-) {
-    let pairs = out.par_iter_mut().zip(active.par_iter());
+    out: &Outputs<D>,
+) -> u64 {
     let nb = &NEIGHBOURS;
+    let each = |i: u32, r: ForceResult<D>| {
+        // SAFETY: the indices in `active` are distinct owned particles, and the
+        // pass reads none of the fields written
+        unsafe { out.write(i as usize, &r) };
+        r.interactions as u64
+    };
     match form {
-        ForceForm::VolumeElement => pairs.for_each(|(o, &i)| {
-            *o = nb.with(|b| {
-                let form = &VolumeElementForm;
-                interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+        ForceForm::VolumeElement => active
+            .par_iter()
+            .map(|&i| {
+                let r = nb.with(|b| {
+                    let form = &VolumeElementForm;
+                    interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+                });
+                each(i, r)
             })
-        }),
-        ForceForm::GradH => pairs.for_each(|(o, &i)| {
-            *o = nb.with(|b| {
-                let form = &GradHForm;
-                interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+            .sum(),
+        ForceForm::GradH => active
+            .par_iter()
+            .map(|&i| {
+                let r = nb.with(|b| {
+                    let form = &GradHForm;
+                    interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
+                });
+                each(i, r)
             })
-        }),
+            .sum(),
     }
 }

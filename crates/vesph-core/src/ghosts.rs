@@ -15,6 +15,31 @@ use crate::comm::{Comm, Serial};
 use crate::geometry::{SimBox, Vector};
 use crate::particles::{GhostOrigin, Particles};
 
+/// Every periodic shift with image numbers within `reach` per axis (zero
+/// included), in odometer order over the axes.
+fn image_shifts<const D: usize>(sim_box: &SimBox<D>, reach: &[i64; D]) -> Vec<Vector<D>> {
+    let mut out = Vec::new();
+    let mut counter = [0i64; D];
+    for k in 0..D {
+        counter[k] = -reach[k];
+    }
+    loop {
+        out.push(std::array::from_fn(|k| counter[k] as f64 * sim_box.length(k)));
+        let mut k = 0;
+        loop {
+            if k == D {
+                return out;
+            }
+            counter[k] += 1;
+            if counter[k] <= reach[k] {
+                break;
+            }
+            counter[k] = -reach[k];
+            k += 1;
+        }
+    }
+}
+
 /// Message buffers, reused between exchanges.
 #[derive(Default)]
 struct Buffers {
@@ -105,46 +130,42 @@ impl<const D: usize> GhostLayer<D> {
                 reach[k] = (margin / sim_box.length(k)).ceil() as i64;
             }
         }
+        let shifts = image_shifts(sim_box, &reach);
+        // the (rank, shift) pairs whose widened box this rank's particles can
+        // reach: each particle is tested against those only, not every rank
+        let mut pairs: Vec<(usize, Vector<D>)> = Vec::new();
+        if size > 1 {
+            let (lo_me, hi_me) = boxes[me];
+            for shift in &shifts {
+                for (r, (lo, hi)) in boxes.iter().enumerate() {
+                    let overlaps = (0..D).all(|k| {
+                        lo_me[k] + margin + shift[k] <= hi[k] && hi_me[k] - margin + shift[k] >= lo[k]
+                    });
+                    if r != me && overlaps {
+                        pairs.push((r, *shift));
+                    }
+                }
+            }
+        }
         for i in 0..parts.n_real {
             let x = parts.position[i];
-            let mut counter = [0i64; D];
-            for k in 0..D {
-                counter[k] = -reach[k];
-            }
-            loop {
-                let mut shift = [0.0; D];
-                let mut xs = x;
-                for k in 0..D {
-                    shift[k] = counter[k] as f64 * sim_box.length(k);
-                    xs[k] += shift[k];
-                }
-                if counter.iter().any(|&c| c != 0)
+            for shift in &shifts {
+                let inside = shift.iter().any(|&c| c != 0.0)
                     && (0..D).all(|k| {
-                        xs[k] >= sim_box.lo[k] - margin && xs[k] < sim_box.hi[k] + margin
-                    })
-                {
-                    self.origins.push(GhostOrigin { source: i, shift });
+                        let xs = x[k] + shift[k];
+                        xs >= sim_box.lo[k] - margin && xs < sim_box.hi[k] + margin
+                    });
+                if inside {
+                    self.origins.push(GhostOrigin { source: i, shift: *shift });
                 }
-                for (r, (lo, hi)) in boxes.iter().enumerate() {
-                    if r != me && (0..D).all(|k| xs[k] >= lo[k] && xs[k] <= hi[k]) {
-                        self.sends[r].push((i as u32, shift));
-                    }
-                }
-                // next image number (odometer over the axes)
-                let mut k = 0;
-                loop {
-                    if k == D {
-                        break;
-                    }
-                    counter[k] += 1;
-                    if counter[k] <= reach[k] {
-                        break;
-                    }
-                    counter[k] = -reach[k];
-                    k += 1;
-                }
-                if k == D {
-                    break;
+            }
+            for &(r, shift) in &pairs {
+                let (lo, hi) = boxes[r];
+                if (0..D).all(|k| {
+                    let xs = x[k] + shift[k];
+                    xs >= lo[k] && xs <= hi[k]
+                }) {
+                    self.sends[r].push((i as u32, shift));
                 }
             }
         }

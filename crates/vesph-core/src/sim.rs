@@ -16,14 +16,14 @@ use crate::comm::{Comm, Serial};
 use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
 use crate::error::{Error, ErrorKind, Result};
-use crate::force::{self, ForceResult};
+use crate::force;
 use crate::geometry::{SimBox, Vector};
 use crate::ghosts::GhostLayer;
 use crate::kernel::{Kernel, KernelKind};
 use crate::particles::Particles;
 use crate::scheme::{DensityPass, Scheme, SchemeChoice, VolumeReport};
 use crate::sfc;
-use crate::smoothing::{Reach, SmoothResult, SmoothingSettings};
+use crate::smoothing::{Reach, SmoothingSettings};
 use crate::viscosity::Viscosity;
 
 /// U + ΔU, or U exp(ΔU / U) where the linear step would take U below half
@@ -174,8 +174,6 @@ pub struct Simulation<const D: usize> {
     scheme: Box<dyn Scheme<D>>,
     ghosts: GhostLayer<D>,
     grid: CellGrid<D>,
-    smooth_scratch: Vec<SmoothResult>,
-    force_scratch: Vec<ForceResult<D>>,
     /// 1/H of every entry, for the force pass
     inv_support: Vec<f64>,
     /// the owned particles the next force pass computes (all with a global step)
@@ -363,8 +361,6 @@ impl<const D: usize> Simulation<D> {
             config,
             ghosts: GhostLayer::with_comm(comm.clone()),
             grid: CellGrid::default(),
-            smooth_scratch: Vec::with_capacity(n),
-            force_scratch: vec![ForceResult::default(); n],
             inv_support: Vec::with_capacity(n),
             active: Vec::with_capacity(n),
             is_active: Vec::with_capacity(n),
@@ -444,7 +440,6 @@ impl<const D: usize> Simulation<D> {
         self.steps = steps;
         self.dt_next = dt_next;
         self.scheme.set_state(state);
-        self.force_scratch.resize(n, ForceResult::default());
         self.parts.step_begin.resize(n, 0);
         self.parts.step_end.resize(n, 0);
         self.wake.clear();
@@ -464,8 +459,6 @@ impl<const D: usize> Simulation<D> {
         self.domain = d;
         let order = sfc::morton_order(&self.parts.position, &self.sim_box);
         self.parts.permute(&order);
-        let n = self.parts.n_real;
-        self.force_scratch.resize(n, ForceResult::default());
         self.all_active = false;
     }
 
@@ -566,7 +559,6 @@ impl<const D: usize> Simulation<D> {
                 } else {
                     None
                 },
-                scratch: &mut self.smooth_scratch,
             };
             let scheme = &mut self.scheme;
             attempts += 1;
@@ -594,39 +586,28 @@ impl<const D: usize> Simulation<D> {
         self.inv_support
             .extend(self.parts.h.iter().map(|h| 1.0 / (gamma_k * h)));
         self.grid.set_supports(&self.inv_support);
+        let out = force::Outputs::of(&mut self.parts);
         let (p, grid, kernel, inv) = (&self.parts, &self.grid, &self.kernel, &self.inv_support);
         let (form, visc) = (self.scheme.force_form(), &self.config.viscosity);
-        let (out, active) = (&mut self.force_scratch, &self.active);
-        out.resize(active.len(), ForceResult::default());
-        self.pool
-            .install(|| force::compute(p, grid, kernel, form, visc, inv, active, out));
-        let bad = self
-            .force_scratch
-            .iter()
-            .zip(&self.active)
-            .find(|(r, _)| !(r.acceleration.iter().all(|a| a.is_finite()) && r.heating.is_finite()));
+        let active = &self.active;
+        let interactions = self
+            .pool
+            .install(|| force::compute(p, grid, kernel, form, visc, inv, active, &out));
+        let pa = &self.parts;
+        let bad = self.active.iter().find(|&&i| {
+            let i = i as usize;
+            !(pa.acceleration[i].iter().all(|a| a.is_finite()) && pa.heating[i].is_finite())
+        });
         let bad = match bad {
-            Some((_, &i)) => Err(Error::nonphysical(format!(
+            Some(&i) => Err(Error::nonphysical(format!(
                 "acceleration or heating of particle {} is not finite",
                 self.parts.id[i as usize]
             ))),
             None => Ok(()),
         };
         self.collective(bad).map_err(|e| e.context(where_("force")))?;
-        for (r, &i) in self.force_scratch.iter().zip(&self.active) {
-            let i = i as usize;
-            self.parts.acceleration[i] = r.acceleration;
-            self.parts.heating[i] = r.heating;
-            self.parts.viscous_heating[i] = r.viscous_heating;
-            self.parts.velocity_divergence[i] = r.velocity_divergence;
-            self.parts.signal_velocity[i] = r.signal_velocity;
-        }
         self.scheme.rates(&mut self.parts, self.eos.as_ref());
-        self.timings.interactions += self
-            .force_scratch
-            .iter()
-            .map(|r| r.interactions as u64)
-            .sum::<u64>();
+        self.timings.interactions += interactions;
         self.timings.particle_updates += self.active.len() as u64;
         self.timings.substeps += 1;
         self.timings.forces += clock.elapsed().as_secs_f64();
@@ -695,8 +676,6 @@ impl<const D: usize> Simulation<D> {
                     .migrate(&mut self.parts, &self.sim_box, self.comm.as_ref());
                 self.all_active = false;
                 self.activate_all();
-                let n = self.parts.n_real;
-                self.force_scratch.resize(n, ForceResult::default());
             }
             let order = sfc::morton_order(&self.parts.position[..self.parts.n_real], &self.sim_box);
             self.parts.permute(&order);

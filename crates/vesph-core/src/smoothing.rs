@@ -119,8 +119,10 @@ fn sums<const D: usize, const FLOW: bool>(
 }
 
 /// Solves one particle; `cands` is a scratch buffer.
+#[allow(clippy::too_many_arguments)]
 fn solve_one<const D: usize>(
     i: usize,
+    h0: f64,
     parts: &Particles<D>,
     grid: &CellGrid<D>,
     kernel: &Kernel,
@@ -132,7 +134,7 @@ fn solve_one<const D: usize>(
     let zi = parts.weight[i];
     let target = s.eta.powi(D as i32) * zi;
     let gamma_k = kernel.support_ratio();
-    let mut h = parts.h[i];
+    let mut h = h0;
     let mut radius = 0.0;
     let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
     // evaluate the flow terms with the sums once h is expected to be the last
@@ -230,9 +232,40 @@ fn finish<const D: usize>(h: f64, s: &Sums, iterations: u32) -> SmoothResult {
     }
 }
 
+/// Where the pass writes each particle's results: straight into the
+/// particle arrays (no scratch copy), one particle per task.
+struct Results {
+    h: *mut f64,
+    smoothed: *mut f64,
+    grad_h: *mut f64,
+    div_v: *mut f64,
+    curl_v: *mut f64,
+    neighbours: *mut u32,
+}
+
+// SAFETY: every task writes the slots of its own particle only (see `solve`).
+unsafe impl Sync for Results {}
+unsafe impl Send for Results {}
+
+impl Results {
+    /// # Safety
+    /// `i` is an owned particle no other task writes, and nothing reads these
+    /// six fields of `i` through another path meanwhile.
+    unsafe fn write(&self, i: usize, r: &SmoothResult) {
+        unsafe {
+            *self.h.add(i) = r.h;
+            *self.smoothed.add(i) = r.smoothed;
+            *self.grad_h.add(i) = r.grad_h;
+            *self.div_v.add(i) = r.div_v;
+            *self.curl_v.add(i) = r.curl_v;
+            *self.neighbours.add(i) = r.neighbours;
+        }
+    }
+}
+
 /// Solves h and y for the owned particles in `active` (every owned particle
 /// when `None`) with the current weights and writes their `h`, `smoothed`,
-/// `grad_h`, `div_v`, `curl_v` and `neighbours`. `scratch` is reused between calls.
+/// `grad_h`, `div_v`, `curl_v` and `neighbours` in place.
 pub fn solve<const D: usize>(
     parts: &mut Particles<D>,
     grid: &CellGrid<D>,
@@ -240,48 +273,59 @@ pub fn solve<const D: usize>(
     settings: &SmoothingSettings,
     reach: Reach,
     active: Option<&[u32]>,
-    scratch: &mut Vec<SmoothResult>,
 ) -> Result<SmoothingReport> {
     let n = active.map_or(parts.n_real, |a| a.len());
     let index = |k: usize| active.map_or(k, |a| a[k] as usize);
-    scratch.resize(n, SmoothResult::default());
-    {
+    let gamma_k = kernel.support_ratio();
+    let out = Results {
+        h: parts.h.as_mut_ptr(),
+        smoothed: parts.smoothed.as_mut_ptr(),
+        grad_h: parts.grad_h.as_mut_ptr(),
+        div_v: parts.div_v.as_mut_ptr(),
+        curl_v: parts.curl_v.as_mut_ptr(),
+        neighbours: parts.neighbours.as_mut_ptr(),
+    };
+    let outcome = {
+        // the solve reads positions, velocities, weights and IDs through `p`,
+        // and a particle's own h through `out`; it writes only the six
+        // result fields of its own particle
         let p: &Particles<D> = parts;
-        let outcomes: Result<()> = scratch.par_iter_mut().enumerate().try_for_each(|(k, out)| {
-            CANDIDATES.with(|c| {
-                *out = solve_one(index(k), p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
-                Ok(())
+        let out = &out;
+        (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let i = index(k);
+                CANDIDATES.with(|c| {
+                    // SAFETY: slot i is this task's own
+                    let h0 = unsafe { *out.h.add(i) };
+                    let r = solve_one(i, h0, p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
+                    // SAFETY: indices in `active` are distinct, so no other task writes i
+                    unsafe { out.write(i, &r) };
+                    Ok::<_, Error>(SmoothingReport {
+                        max_iterations: r.iterations,
+                        total_iterations: r.iterations as u64,
+                        max_support: gamma_k * r.h,
+                    })
+                })
             })
-        });
-        if let Err(e) = outcomes {
-            if e.kind != ErrorKind::GhostsTooNarrow {
-                return Err(e);
-            }
-            // find how far the widest particle wanted to reach (within 4x the old reach)
-            let wanted = scratch
-                .iter()
-                .map(|r| kernel.support_ratio() * r.h)
-                .fold(0.0, f64::max);
+            .try_reduce(SmoothingReport::default, |a, b| {
+                Ok(SmoothingReport {
+                    max_iterations: a.max_iterations.max(b.max_iterations),
+                    total_iterations: a.total_iterations + b.total_iterations,
+                    max_support: a.max_support.max(b.max_support),
+                })
+            })
+    };
+    match outcome {
+        Err(e) if e.kind == ErrorKind::GhostsTooNarrow => {
+            // how far the widest particle wanted to reach (within 4x the old reach)
+            let wanted = (0..n).map(|k| gamma_k * parts.h[index(k)]).fold(0.0, f64::max);
             let asked: f64 = e.message.parse().unwrap_or(2.0 * reach.0);
-            return Err(Error {
+            Err(Error {
                 kind: ErrorKind::GhostsTooNarrow,
                 message: format!("{}", asked.max(wanted)),
-            });
+            })
         }
+        r => r,
     }
-    let mut report = SmoothingReport::default();
-    let gamma_k = kernel.support_ratio();
-    for (k, r) in scratch.iter().enumerate() {
-        let i = index(k);
-        parts.h[i] = r.h;
-        parts.smoothed[i] = r.smoothed;
-        parts.grad_h[i] = r.grad_h;
-        parts.div_v[i] = r.div_v;
-        parts.curl_v[i] = r.curl_v;
-        parts.neighbours[i] = r.neighbours;
-        report.max_iterations = report.max_iterations.max(r.iterations);
-        report.total_iterations += r.iterations as u64;
-        report.max_support = report.max_support.max(gamma_k * r.h);
-    }
-    Ok(report)
 }

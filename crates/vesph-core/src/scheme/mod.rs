@@ -24,7 +24,7 @@ use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::Kernel;
 use crate::particles::Particles;
-use crate::smoothing::{self, Reach, SmoothResult, SmoothingReport, SmoothingSettings};
+use crate::smoothing::{self, Reach, SmoothingReport, SmoothingSettings};
 
 /// Which pairwise force law a scheme uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,7 +64,6 @@ pub struct DensityPass<'a, const D: usize> {
     /// the owned particles whose volumes are wanted (all when `None`); only
     /// schemes with local volumes ([`Scheme::local_volumes`]) are given a subset
     pub active: Option<&'a [u32]>,
-    pub scratch: &'a mut Vec<SmoothResult>,
 }
 
 impl<const D: usize> DensityPass<'_, D> {
@@ -80,7 +79,6 @@ impl<const D: usize> DensityPass<'_, D> {
             self.settings,
             self.reach,
             self.active,
-            self.scratch,
         );
         let comm = self.ghosts.comm();
         if !comm.is_parallel() {
