@@ -229,33 +229,35 @@ pub fn compute<const D: usize>(
     active: &[u32],
     out: &Outputs<D>,
 ) -> u64 {
-    let nb = &NEIGHBOURS;
-    let each = |i: u32, r: ForceResult<D>| {
-        // SAFETY: the indices in `active` are distinct owned particles, and the
-        // pass reads none of the fields written
-        unsafe { out.write(i as usize, &r) };
-        r.interactions as u64
-    };
     match form {
-        ForceForm::VolumeElement => active
-            .par_iter()
-            .map(|&i| {
-                let r = nb.with(|b| {
-                    let form = &VolumeElementForm;
-                    interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
-                });
-                each(i, r)
-            })
-            .sum(),
-        ForceForm::GradH => active
-            .par_iter()
-            .map(|&i| {
-                let r = nb.with(|b| {
-                    let form = &GradHForm;
-                    interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut())
-                });
-                each(i, r)
-            })
-            .sum(),
+        ForceForm::VolumeElement => {
+            compute_with(p, grid, kernel, &VolumeElementForm, visc, inv_support, active, out)
+        }
+        ForceForm::GradH => compute_with(p, grid, kernel, &GradHForm, visc, inv_support, active, out),
     }
+}
+
+/// [`compute`] for one pair law.
+#[allow(clippy::too_many_arguments)]
+fn compute_with<const D: usize, F: PairForm<D>>(
+    p: &Particles<D>,
+    grid: &CellGrid<D>,
+    kernel: &Kernel,
+    form: &F,
+    visc: &Viscosity,
+    inv_support: &[f64],
+    active: &[u32],
+    out: &Outputs<D>,
+) -> u64 {
+    active
+        .par_iter()
+        .map(|&i| {
+            let r = NEIGHBOURS
+                .with(|b| interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut()));
+            // SAFETY: the indices in `active` are distinct owned particles, and
+            // the pass reads none of the fields written
+            unsafe { out.write(i as usize, &r) };
+            r.interactions as u64
+        })
+        .sum()
 }
