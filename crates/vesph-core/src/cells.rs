@@ -123,6 +123,18 @@ impl<const D: usize> CellGrid<D> {
         idx
     }
 
+    /// The first and last cell coordinates of the cube of half-width `radius` around `x`.
+    #[inline]
+    fn span(&self, x: &Vector<D>, radius: f64) -> ([usize; D], [usize; D]) {
+        let mut first = [0usize; D];
+        let mut last = [0usize; D];
+        for k in 0..D {
+            first[k] = self.coord(x[k] - radius, k);
+            last[k] = self.coord(x[k] + radius, k);
+        }
+        (first, last)
+    }
+
     pub fn cell_size(&self) -> f64 {
         self.cell_size
     }
@@ -142,12 +154,7 @@ impl<const D: usize> CellGrid<D> {
     /// slots: positions `a..b` of the cell-ordered entry list [`Self::slots`].
     #[inline]
     pub fn for_each_candidate_run<F: FnMut(usize, usize)>(&self, x: &Vector<D>, radius: f64, mut run: F) {
-        let mut first = [0usize; D];
-        let mut last = [0usize; D];
-        for k in 0..D {
-            first[k] = self.coord(x[k] - radius, k);
-            last[k] = self.coord(x[k] + radius, k);
-        }
+        let (first, last) = self.span(x, radius);
         self.for_each_row(&first, &last, |row, _| {
             // cells along axis 0 are contiguous: the whole run at once
             run(self.offsets[row + first[0]], self.offsets[row + last[0] + 1]);
@@ -208,12 +215,7 @@ impl<const D: usize> CellGrid<D> {
             return self.for_each_candidate_run(x, self.max_support.max(own_support), run);
         }
         let radius = own_support.max(self.max_support);
-        let mut first = [0usize; D];
-        let mut last = [0usize; D];
-        for k in 0..D {
-            first[k] = self.coord(x[k] - radius, k);
-            last[k] = self.coord(x[k] + radius, k);
-        }
+        let (first, last) = self.span(x, radius);
         self.for_each_row(&first, &last, |row, c| {
             // squared distance from x to the cell's box, over axes 1..D
             let mut rest = 0.0;

@@ -42,6 +42,20 @@ pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
     }
 }
 
+/// The closing half kick of particle i (with its new forces): velocity,
+/// energy and the scheme's variable from their half-step values. Returns
+/// whether the energy took the exponential form of [`advance_energy`].
+#[inline]
+fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) -> bool {
+    for k in 0..D {
+        p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
+    }
+    let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
+    p.energy[i] = u;
+    p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+    limited
+}
+
 /// Run settings of the engine (the parameter file's physics and time keys).
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -729,13 +743,7 @@ impl<const D: usize> Simulation<D> {
         {
             let p = &mut self.parts;
             for i in 0..n {
-                for k in 0..D {
-                    p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
-                }
-                let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
-                p.energy[i] = u;
-                self.timings.energy_limited += limited as u64;
-                p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+                self.timings.energy_limited += close_kick(p, i, half) as u64;
             }
         }
         self.scheme.end_step(&mut self.parts);

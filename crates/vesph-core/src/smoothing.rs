@@ -49,8 +49,6 @@ pub struct SmoothResult {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SmoothingReport {
     pub max_iterations: u32,
-    /// iterations summed over the particles
-    pub total_iterations: u64,
     pub max_support: f64,
 }
 
@@ -303,7 +301,6 @@ pub fn solve<const D: usize>(
                     unsafe { out.write(i, &r) };
                     Ok::<_, Error>(SmoothingReport {
                         max_iterations: r.iterations,
-                        total_iterations: r.iterations as u64,
                         max_support: gamma_k * r.h,
                     })
                 })
@@ -311,7 +308,6 @@ pub fn solve<const D: usize>(
             .try_reduce(SmoothingReport::default, |a, b| {
                 Ok(SmoothingReport {
                     max_iterations: a.max_iterations.max(b.max_iterations),
-                    total_iterations: a.total_iterations + b.total_iterations,
                     max_support: a.max_support.max(b.max_support),
                 })
             })

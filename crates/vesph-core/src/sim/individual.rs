@@ -22,7 +22,7 @@
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use super::{advance_energy, Simulation};
+use super::{advance_energy, close_kick, Simulation};
 use crate::error::{Error, Result};
 use crate::limiter::{self, Neighbourhood};
 use crate::particles::Particles;
@@ -173,13 +173,7 @@ impl<const D: usize> Simulation<D> {
         for &i in &self.active {
             let i = i as usize;
             let half = 0.5 * (p.step_end[i] - p.step_begin[i]) as f64 * tick;
-            for k in 0..D {
-                p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
-            }
-            let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
-            p.energy[i] = u;
-            self.timings.energy_limited += limited as u64;
-            p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+            self.timings.energy_limited += close_kick(p, i, half) as u64;
         }
     }
 
