@@ -153,11 +153,19 @@ impl<const D: usize> CellGrid<D> {
     /// As [`Self::for_each_candidate`], but calls `run(a, b)` for runs of
     /// slots: positions `a..b` of the cell-ordered entry list [`Self::slots`].
     #[inline]
-    pub fn for_each_candidate_run<F: FnMut(usize, usize)>(&self, x: &Vector<D>, radius: f64, mut run: F) {
+    pub fn for_each_candidate_run<F: FnMut(usize, usize)>(
+        &self,
+        x: &Vector<D>,
+        radius: f64,
+        mut run: F,
+    ) {
         let (first, last) = self.span(x, radius);
         self.for_each_row(&first, &last, |row, _| {
             // cells along axis 0 are contiguous: the whole run at once
-            run(self.offsets[row + first[0]], self.offsets[row + last[0] + 1]);
+            run(
+                self.offsets[row + first[0]],
+                self.offsets[row + last[0] + 1],
+            );
         });
     }
 

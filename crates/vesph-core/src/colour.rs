@@ -72,7 +72,8 @@ impl ColourCells {
         }));
         counting_sort(&self.cell_of, ncells, &mut self.offsets, &mut self.members);
         for c in 0..ncells {
-            self.members[self.offsets[c]..self.offsets[c + 1]].sort_unstable_by_key(|&i| ids[i as usize]);
+            self.members[self.offsets[c]..self.offsets[c + 1]]
+                .sort_unstable_by_key(|&i| ids[i as usize]);
         }
         let colour_of = |c: usize| {
             let (mut rest, mut colour) = (c, 0usize);

@@ -26,7 +26,11 @@ pub struct Domain {
 
 /// The curve's bounds: the box, widened to every rank's particles on
 /// non-periodic axes (where particles may sit on or past a face).
-fn bounds<const D: usize>(positions: &[Vector<D>], sim_box: &SimBox<D>, comm: &dyn Comm) -> (Vector<D>, Vector<D>) {
+fn bounds<const D: usize>(
+    positions: &[Vector<D>],
+    sim_box: &SimBox<D>,
+    comm: &dyn Comm,
+) -> (Vector<D>, Vector<D>) {
     let (mut lo, mut hi) = (sim_box.lo, sim_box.hi);
     for x in positions {
         for k in 0..D {
@@ -95,7 +99,12 @@ impl Domain {
     /// Recuts if the work is out of balance, then sends every owned particle
     /// whose bin another rank owns to that rank (call with no ghosts). Work
     /// per particle is its neighbour count.
-    pub fn migrate<const D: usize>(&mut self, parts: &mut Particles<D>, sim_box: &SimBox<D>, comm: &dyn Comm) {
+    pub fn migrate<const D: usize>(
+        &mut self,
+        parts: &mut Particles<D>,
+        sim_box: &SimBox<D>,
+        comm: &dyn Comm,
+    ) {
         let n = parts.n_real;
         let (lo, hi) = bounds(&parts.position[..n], sim_box, comm);
         let b = bins(&parts.position[..n], &lo, &hi);

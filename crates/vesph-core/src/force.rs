@@ -230,10 +230,19 @@ pub fn compute<const D: usize>(
     out: &Outputs<D>,
 ) -> u64 {
     match form {
-        ForceForm::VolumeElement => {
-            compute_with(p, grid, kernel, &VolumeElementForm, visc, inv_support, active, out)
+        ForceForm::VolumeElement => compute_with(
+            p,
+            grid,
+            kernel,
+            &VolumeElementForm,
+            visc,
+            inv_support,
+            active,
+            out,
+        ),
+        ForceForm::GradH => {
+            compute_with(p, grid, kernel, &GradHForm, visc, inv_support, active, out)
         }
-        ForceForm::GradH => compute_with(p, grid, kernel, &GradHForm, visc, inv_support, active, out),
     }
 }
 
@@ -252,8 +261,18 @@ fn compute_with<const D: usize, F: PairForm<D>>(
     active
         .par_iter()
         .map(|&i| {
-            let r = NEIGHBOURS
-                .with(|b| interact(i as usize, p, grid, kernel, form, visc, inv_support, &mut b.borrow_mut()));
+            let r = NEIGHBOURS.with(|b| {
+                interact(
+                    i as usize,
+                    p,
+                    grid,
+                    kernel,
+                    form,
+                    visc,
+                    inv_support,
+                    &mut b.borrow_mut(),
+                )
+            });
             // SAFETY: the indices in `active` are distinct owned particles, and
             // the pass reads none of the fields written
             unsafe { out.write(i as usize, &r) };

@@ -24,7 +24,9 @@ fn image_shifts<const D: usize>(sim_box: &SimBox<D>, reach: &[i64; D]) -> Vec<Ve
         counter[k] = -reach[k];
     }
     loop {
-        out.push(std::array::from_fn(|k| counter[k] as f64 * sim_box.length(k)));
+        out.push(std::array::from_fn(|k| {
+            counter[k] as f64 * sim_box.length(k)
+        }));
         let mut k = 0;
         loop {
             if k == D {
@@ -139,7 +141,8 @@ impl<const D: usize> GhostLayer<D> {
             for shift in &shifts {
                 for (r, (lo, hi)) in boxes.iter().enumerate() {
                     let overlaps = (0..D).all(|k| {
-                        lo_me[k] + margin + shift[k] <= hi[k] && hi_me[k] - margin + shift[k] >= lo[k]
+                        lo_me[k] + margin + shift[k] <= hi[k]
+                            && hi_me[k] - margin + shift[k] >= lo[k]
                     });
                     if r != me && overlaps {
                         pairs.push((r, *shift));
@@ -156,7 +159,10 @@ impl<const D: usize> GhostLayer<D> {
                         xs >= sim_box.lo[k] - margin && xs < sim_box.hi[k] + margin
                     });
                 if inside {
-                    self.origins.push(GhostOrigin { source: i, shift: *shift });
+                    self.origins.push(GhostOrigin {
+                        source: i,
+                        shift: *shift,
+                    });
                 }
             }
             for &(r, shift) in &pairs {
@@ -175,7 +181,9 @@ impl<const D: usize> GhostLayer<D> {
         if size > 1 {
             let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
             let b = &mut *b;
-            self.pack(parts, &mut b.send, |p, i, shift, out| p.pack_visible(i, shift, out));
+            self.pack(parts, &mut b.send, |p, i, shift, out| {
+                p.pack_visible(i, shift, out)
+            });
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
             let mut at = 0;
             while at < b.recv.len() {
@@ -208,7 +216,9 @@ impl<const D: usize> GhostLayer<D> {
         if self.comm.size() > 1 {
             let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
             let b = &mut *b;
-            self.pack(parts, &mut b.send, |p, i, shift, out| p.pack_visible(i, shift, out));
+            self.pack(parts, &mut b.send, |p, i, shift, out| {
+                p.pack_visible(i, shift, out)
+            });
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
             let (mut at, mut d) = (0, parts.n_real + self.origins.len());
             while at < b.recv.len() {

@@ -343,8 +343,11 @@ mod tests {
                     let h = 1.0 / k.support_ratio();
                     let (w, dw) = k.w_dw(r, h);
                     let (wc, dwc) = k.w_dw_clamped(r, 1.0);
-                    assert!((w - wc).abs() <= 1e-14 * w.abs().max(1.0) && (dw - dwc).abs() <= 1e-14 * dw.abs().max(1.0),
-                            "{kind:?} {dim}-D at r = {r}: ({w}, {dw}) vs ({wc}, {dwc})");
+                    assert!(
+                        (w - wc).abs() <= 1e-14 * w.abs().max(1.0)
+                            && (dw - dwc).abs() <= 1e-14 * dw.abs().max(1.0),
+                        "{kind:?} {dim}-D at r = {r}: ({w}, {dw}) vs ({wc}, {dwc})"
+                    );
                 }
             }
         }

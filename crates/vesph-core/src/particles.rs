@@ -424,4 +424,3 @@ impl<const D: usize> Words for [f64; D] {
         x
     }
 }
-

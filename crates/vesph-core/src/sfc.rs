@@ -17,7 +17,11 @@ fn morton_key<const D: usize>(cell: [u64; D]) -> u64 {
 
 /// Morton keys of `points` over the fixed bounds `lo..hi` (the same curve on
 /// every rank), with `KEY_BITS` significant bits.
-pub fn morton_keys<const D: usize>(points: &[Vector<D>], lo: &Vector<D>, hi: &Vector<D>) -> Vec<u64> {
+pub fn morton_keys<const D: usize>(
+    points: &[Vector<D>],
+    lo: &Vector<D>,
+    hi: &Vector<D>,
+) -> Vec<u64> {
     let bits = 63 / D as u32;
     let scale = (1u64 << bits) as f64;
     points

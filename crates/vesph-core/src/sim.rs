@@ -619,7 +619,8 @@ impl<const D: usize> Simulation<D> {
             ))),
             None => Ok(()),
         };
-        self.collective(bad).map_err(|e| e.context(where_("force")))?;
+        self.collective(bad)
+            .map_err(|e| e.context(where_("force")))?;
         self.scheme.rates(&mut self.parts, self.eos.as_ref());
         self.timings.interactions += interactions;
         self.timings.particle_updates += self.active.len() as u64;
@@ -661,7 +662,8 @@ impl<const D: usize> Simulation<D> {
         if let Some(dt) = self.config.fixed_dt {
             return dt;
         }
-        let local = (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
+        let local =
+            (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
         self.comm.min_f64(local)
     }
 

@@ -296,7 +296,8 @@ pub fn solve<const D: usize>(
                 CANDIDATES.with(|c| {
                     // SAFETY: slot i is this task's own
                     let h0 = unsafe { *out.h.add(i) };
-                    let r = solve_one(i, h0, p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
+                    let r =
+                        solve_one(i, h0, p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
                     // SAFETY: indices in `active` are distinct, so no other task writes i
                     unsafe { out.write(i, &r) };
                     Ok::<_, Error>(SmoothingReport {
@@ -315,7 +316,9 @@ pub fn solve<const D: usize>(
     match outcome {
         Err(e) if e.kind == ErrorKind::GhostsTooNarrow => {
             // how far the widest particle wanted to reach (within 4x the old reach)
-            let wanted = (0..n).map(|k| gamma_k * parts.h[index(k)]).fold(0.0, f64::max);
+            let wanted = (0..n)
+                .map(|k| gamma_k * parts.h[index(k)])
+                .fold(0.0, f64::max);
             let asked: f64 = e.message.parse().unwrap_or(2.0 * reach.0);
             Err(Error {
                 kind: ErrorKind::GhostsTooNarrow,

@@ -526,7 +526,11 @@ impl Engine {
     }
 
     /// Every rank's `words`, concatenated in rank order (the identity on one process).
-    fn gather_words<'py>(&self, py: Python<'py>, words: PyReadonlyArray1<f64>) -> Bound<'py, PyArray1<f64>> {
+    fn gather_words<'py>(
+        &self,
+        py: Python<'py>,
+        words: PyReadonlyArray1<f64>,
+    ) -> Bound<'py, PyArray1<f64>> {
         let w = words.as_array().to_vec();
         let out = dispatch!(&self.inner, s => s.comm().gather_all(&w));
         out.into_pyarray(py)

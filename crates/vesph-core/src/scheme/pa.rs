@@ -202,7 +202,11 @@ impl PressurePower {
                     Relaxation::Plain => y_sum,
                 };
             }
-            let residual = comm.max_f64(if residual.is_nan() { f64::INFINITY } else { residual });
+            let residual = comm.max_f64(if residual.is_nan() {
+                f64::INFINITY
+            } else {
+                residual
+            });
             report.solver_iterations = it;
             report.solver_residual = residual;
             if residual < self.s.tolerance {

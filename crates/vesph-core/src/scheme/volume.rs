@@ -218,7 +218,11 @@ impl VolumeScheme {
             }
         }
         // every rank decides on the largest residual anywhere (NaN counts as infinite)
-        let local = if worst.0.is_finite() { worst.0 } else { f64::INFINITY };
+        let local = if worst.0.is_finite() {
+            worst.0
+        } else {
+            f64::INFINITY
+        };
         (ghosts.comm().max_f64(local), worst.1)
     }
 
@@ -299,8 +303,13 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         self.rows.build(pass, max_support);
         if let VolumeSolver::Sor { .. } = self.s.solver {
             let p = &pass.parts;
-            self.colours
-                .build(&p.position[..n], &p.id[..n], pass.sim_box, max_support, pass.ghosts.comm());
+            self.colours.build(
+                &p.position[..n],
+                &p.id[..n],
+                pass.sim_box,
+                max_support,
+                pass.ghosts.comm(),
+            );
         }
         let (sweeps, (residual, worst)) = match self.s.solver {
             VolumeSolver::Sor { omega } => {

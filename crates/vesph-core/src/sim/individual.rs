@@ -60,7 +60,10 @@ impl<const D: usize> Simulation<D> {
             }
         }
         self.parts.step_length[..n].copy_from_slice(&self.wanted);
-        self.wanted.iter().fold(0.0, |a: f64, &b| a.max(b)).min(self.config.dt_max)
+        self.wanted
+            .iter()
+            .fold(0.0, |a: f64, &b| a.max(b))
+            .min(self.config.dt_max)
     }
 
     /// Resets the wake-up caps and runs the limiter for the active particles.
@@ -106,7 +109,11 @@ impl<const D: usize> Simulation<D> {
         let mut now = 0u64;
         loop {
             let clock = Instant::now();
-            let next = self.parts.step_end[..n].iter().copied().min().unwrap_or(CYCLE_TICKS);
+            let next = self.parts.step_end[..n]
+                .iter()
+                .copied()
+                .min()
+                .unwrap_or(CYCLE_TICKS);
             self.drift_and_predict(now, next, tick);
             now = next;
             self.check_energies("drift")?;
@@ -189,9 +196,8 @@ impl<const D: usize> Simulation<D> {
         if self.config.limiter {
             self.current.clear();
             let p = &self.parts;
-            self.current.extend(
-                (0..n).map(|i| (p.step_end[i] - p.step_begin[i]) as f64 * tick),
-            );
+            self.current
+                .extend((0..n).map(|i| (p.step_end[i] - p.step_begin[i]) as f64 * tick));
             self.run_limiter();
         }
         let limiter = self.config.limiter;
