@@ -16,11 +16,27 @@ from vesph import Simulation
 from vesph.parallel import RANK
 
 
+def strip(resolution, **params):
+    """A periodic 2-D strip only four spacings high, narrower than two supports,
+    so that one sweep cell spans its height and particles neighbour their own
+    periodic images: a contact (density 1 | 2 at equal pressure) and a wave."""
+    n = int(resolution)
+    x, y = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(4) + 0.5) / n, indexing="ij")
+    x, y = x.ravel(), y.ravel()
+    rho = np.where(x < 0.5, 1.0, 2.0)
+    vel = np.stack([0.1 * np.sin(2 * np.pi * x), np.zeros_like(x)], axis=1)
+    return Simulation(np.stack([x, y], axis=1), vel, rho / n**2, 1.0 / (0.4 * rho), box=[1.0, 4.0 / n],
+                      **params)
+
+
 def main(problem, dim, resolution, scheme, steps, out):
     name, _, solver = scheme.partition(":")
     extra = {"scheme_solver": solver} if solver else {}
-    sim = Simulation.from_problem(problem, dim=int(dim), resolution=int(resolution), scheme=name, threads=1,
-                                  **extra)
+    if problem == "strip":
+        sim = strip(resolution, scheme=name, threads=1, **extra)
+    else:
+        sim = Simulation.from_problem(problem, dim=int(dim), resolution=int(resolution), scheme=name, threads=1,
+                                      **extra)
     split = int(os.environ.get("CHECKPOINT_AT", "0"))
     engine = sim.engine
     for k in range(int(steps)):

@@ -1,13 +1,16 @@
 """MPI runs (an engine built with the cargo feature `mpi`, docs/mpi.md) against
-the serial run: 3-D Sod and 2-D Kelvin-Helmholtz on 2 and 4 ranks (4
-oversubscribed on 2 cores), for every scheme, past the re-sort at step 32
-where particles migrate between ranks; and a restart under MPI.
+the serial run: 3-D Sod, 2-D Kelvin-Helmholtz and a periodic strip narrower
+than two supports (particles neighbour their own images, one SOR cell spans
+its height) on 2 and 4 ranks (4 oversubscribed on 2 cores), for every scheme,
+past the re-sort at step 32 where particles migrate between ranks; and a
+restart under MPI.
 
 Summation order differs with the decomposition, so the runs agree to
-round-off, not bit for bit: 1e-10 relative. The volume scheme's default SOR
-sweeps a cell that straddles two ranks in two halves, so there it agrees to
-its solver tolerance (see docs/mpi.md); with CG it agrees to round-off on
-Kelvin-Helmholtz.
+round-off, not bit for bit: 1e-10 relative. The volume scheme's SOR sweeps a
+cell shared by several ranks whole on each of them, so it agrees to round-off
+too. Its CG option agrees on Kelvin-Helmholtz; on 3-D Sod CG stopped at the
+tolerance amplifies any round-off about eightfold per step, serial runs
+included (docs/mpi.md), so no decomposition can match it there.
 """
 
 import os
@@ -30,7 +33,7 @@ if not HAVE_MPI and os.environ.get("CI"):
 pytestmark = pytest.mark.skipif(not HAVE_MPI, reason="engine built without the mpi feature, or no mpirun")
 
 STEPS = 34  # past the re-sort (and migration) at step 32
-CASES = {"sod-3d": ("sod", 3, 12), "kh-2d": ("kh", 2, 32)}
+CASES = {"sod-3d": ("sod", 3, 12), "kh-2d": ("kh", 2, 32), "strip-2d": ("strip", 2, 48)}
 FIELDS = ("positions", "velocities", "internal_energies", "smoothing_lengths", "densities", "volumes")
 
 
@@ -74,7 +77,7 @@ def worst_difference(a, b):
 
 @pytest.mark.parametrize("ranks", [2, 4])
 @pytest.mark.parametrize("case", list(CASES))
-@pytest.mark.parametrize("scheme", ["ssph", "disph", "pa"])
+@pytest.mark.parametrize("scheme", ["ssph", "disph", "pa", "volume"])
 def test_mpi_run_matches_the_serial_run(scheme, case, ranks, tmp_path):
     ref = serial(case, scheme, tmp_path)
     got = launch(ranks, case, scheme, tmp_path / "mpi.npz")
@@ -86,15 +89,6 @@ def test_volume_scheme_with_cg_matches_the_serial_run(ranks, tmp_path):
     ref = serial("kh-2d", "volume:cg", tmp_path)
     got = launch(ranks, "kh-2d", "volume:cg", tmp_path / "mpi.npz")
     assert worst_difference(ref, got) < 1e-10
-
-
-@pytest.mark.parametrize("case", list(CASES))
-def test_volume_scheme_with_sor_agrees_to_its_tolerance(case, tmp_path):
-    ref = serial(case, "volume", tmp_path)
-    got = launch(2, case, "volume", tmp_path / "mpi.npz")
-    # SOR's Gauss-Seidel order differs inside cells cut by a rank boundary: the
-    # solutions differ by about the solver tolerance (1e-3), not by round-off
-    assert worst_difference(ref, got) < 1e-2
 
 
 def test_restart_under_mpi_continues_the_run(tmp_path):

@@ -4,7 +4,9 @@ Each (scheme, threads) case runs in its own subprocess so that its peak
 memory is its own. Figures: seconds per step split by pass, particle updates
 and neighbour interactions per second per core, bytes per particle (peak RSS
 over N, and the part above the interpreter's own), and each scheme's cost
-relative to disph measured in the same run.
+relative to disph measured in the same run. With `ranks`, the cases run under
+`mpirun -n R` (an engine built with the `mpi` feature, docs/mpi.md) for a
+strong-scaling table: the same box on 1, 2, ... ranks, side by side.
 """
 
 from __future__ import annotations
@@ -45,8 +47,9 @@ def box(n_side: int, seed: int = 1):
 
 
 def worker(scheme: str, threads: int, n_side: int, steps: int) -> dict:
-    """One case, in this process: returns its figures."""
-    from ._engine import Engine
+    """One case, in this process (one rank of it under mpirun): returns its figures."""
+    from .parallel import SIZE as ranks
+    from .parallel import Engine
 
     base_kib = _rss_kib("VmRSS")
     pos, vel, m, u = box(n_side)
@@ -63,28 +66,66 @@ def worker(scheme: str, threads: int, n_side: int, steps: int) -> dict:
     wall = time.perf_counter() - t0
     t = e.timings()
     n = len(e)
-    peak = _rss_kib("VmHWM") * 1024
+    peak = _rss_kib("VmHWM") * 1024 * ranks  # this rank's peak, times the ranks
+    cores = threads * ranks
     return {
-        "scheme": scheme, "threads": threads, "N": n, "steps": steps,
+        "scheme": scheme, "threads": threads, "ranks": ranks, "N": n, "steps": steps,
         "seconds_per_step": wall / steps,
         "passes_per_step": {k: t[k] / steps for k in ("neighbours", "volumes", "forces", "integration")},
         "solver_iterations_per_step": t["solver_iterations"] / steps,
         "neighbours_per_particle": t["interactions"] / steps / n,
-        "updates_per_s_per_core": n * steps / wall / threads,
-        "interactions_per_s_per_core": t["interactions"] / wall / threads,
+        "updates_per_s_per_core": n * steps / wall / cores,
+        "interactions_per_s_per_core": t["interactions"] * ranks / wall / cores,
         "bytes_per_particle": peak / n,
-        "engine_bytes_per_particle": (peak - base_kib * 1024) / n,
+        "engine_bytes_per_particle": (peak - base_kib * 1024 * ranks) / n,
         "precision": "float64",
     }
 
 
-def run_case(scheme, threads, n_side, steps) -> dict:
-    cmd = [sys.executable, "-c",
-           f"import json, vesph.bench as b; print(json.dumps(b.worker({scheme!r}, {threads}, {n_side}, {steps})))"]
-    out = subprocess.run(cmd, capture_output=True, text=True)
+def run_case(scheme, threads, n_side, steps, ranks: int = 1) -> dict:
+    code = ("import json, vesph.bench as b, vesph.parallel as p\n"
+            f"r = b.worker({scheme!r}, {threads}, {n_side}, {steps})\n"
+            "if p.is_root(): print(json.dumps(r))")
+    cmd = [sys.executable, "-c", code]
+    if ranks > 1:
+        cmd = ["mpirun", "-n", str(ranks), "--bind-to", "none", *cmd]
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True)
+    except FileNotFoundError as e:
+        raise RuntimeError(f"bench on {ranks} ranks needs mpirun on PATH ({e})") from None
     if out.returncode != 0:
-        raise RuntimeError(f"bench case {scheme}/{threads} failed: {out.stderr.strip()[-500:]}")
+        raise RuntimeError(f"bench case {scheme}/{threads} threads/{ranks} ranks failed: "
+                           f"{(out.stderr or out.stdout).strip()[-800:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def strong_scaling(n: int, schemes, ranks, threads: int, steps: int) -> dict:
+    """The same box on each rank count in `ranks`: {scheme: {ranks: figures}},
+    with each case's speed-up over the first rank count."""
+    from . import _engine
+
+    if max(ranks) > 1 and not _engine.mpi_compiled():
+        raise RuntimeError("vesph was built without MPI: pip install . -C build-args=--features=mpi (docs/mpi.md)")
+    n_side = max(4, round(n ** (1.0 / 3.0)))
+    out = {}
+    for s in schemes:
+        out[s] = {str(r): run_case(s, threads, n_side, steps, r) for r in ranks}
+        base = out[s][str(ranks[0])]["seconds_per_step"]
+        for r in out[s].values():
+            r["speed_up"] = base / r["seconds_per_step"]
+    return out
+
+
+def format_scaling_table(results: dict) -> str:
+    lines = [f"machine: {cpu_model()}", "",
+             "| scheme | ranks | threads per rank | N | s/step | speed-up | parallel efficiency |",
+             "|---|---|---|---|---|---|---|"]
+    for s, by_r in results.items():
+        first = int(next(iter(by_r)))
+        for r, x in by_r.items():
+            lines.append(f"| {s} | {r} | {x['threads']} | {x['N']} | {x['seconds_per_step']:.3f} | "
+                         f"{x['speed_up']:.2f} | {x['speed_up'] * first / int(r):.2f} |")
+    return "\n".join(lines)
 
 
 def cpu_model() -> str:

@@ -121,6 +121,13 @@ def cmd_bench(args) -> int:
                 for r in bench_timesteps.compare(s, args.resolution, threads[0])]
         print(json.dumps(rows, indent=2) if args.json else bench_timesteps.format_table(rows))
         return 0
+    if args.ranks:
+        ranks = [int(r) for r in args.ranks.split(",")]
+        if min(ranks) < 1:
+            raise ValueError(f"--ranks must be positive rank counts, got {args.ranks}")
+        result = bench.strong_scaling(args.n or 10**5, schemes, ranks, threads[0], args.steps)
+        print(json.dumps(result, indent=2) if args.json else bench.format_scaling_table(result))
+        return 0
     if args.scaling:
         result = bench.scaling(schemes, args.steps, threads=threads[0])
         if args.json:
@@ -194,6 +201,8 @@ def main(argv=None) -> int:
     b.add_argument("--timesteps", action="store_true",
                    help="individual against global time steps on the 3-D Sedov blast (default scheme ssph)")
     b.add_argument("--resolution", type=int, default=24, help="--timesteps: particles per box side (default 24)")
+    b.add_argument("--ranks", help="comma-separated MPI rank counts, e.g. 1,2: strong scaling of one box "
+                   "(default N 10^5; an MPI build and mpirun; --threads' first value per rank)")
     b.set_defaults(func=cmd_bench)
     fields = ["rho", "P", "u", "v", "vx", "vy", "vz", "V"]
     pl = sub.add_parser("plot", help="plot a snapshot: 1-D profile (with the exact solution), 2-D map, "

@@ -9,6 +9,12 @@
 //! the particles inside one cell in sequence: a true Gauss–Seidel sweep in
 //! any particle order, the notes' red-black SOR generalised to scattered
 //! particles.
+//!
+//! Under MPI a cell can hold particles of several ranks. Each rank then sweeps
+//! the cell whole, its own particles and the other ranks' copies, in the same
+//! ID order as one rank would (the ghost layer supplies the copies' neighbours,
+//! [`crate::ghosts`]): the sweep is the same Gauss–Seidel sweep whatever the
+//! decomposition, and each rank keeps the values of its own particles.
 
 use crate::comm::Comm;
 use crate::geometry::{SimBox, Vector};
@@ -17,7 +23,13 @@ use crate::geometry::{SimBox, Vector};
 pub struct ColourCells {
     /// start of each cell's particles in `members`
     offsets: Vec<usize>,
+    /// sweep rows: `i < n` is owned particle i, `n + k` is entry `shared[k]`
     members: Vec<u32>,
+    /// other ranks' particles in cells this rank sweeps, by entry
+    shared: Vec<u32>,
+    owned: usize,
+    /// the cell edge along each axis
+    size: Vec<f64>,
     /// start of each colour's cells in `cells`
     colour_offsets: Vec<usize>,
     cells: Vec<u32>,
@@ -25,18 +37,24 @@ pub struct ColourCells {
 }
 
 impl ColourCells {
-    /// Bins `positions` (owned particles) into coloured cells of edge at least
-    /// `min_cell`. The grid is the same on every rank (non-periodic extents
-    /// are reduced over `comm`), and each cell lists its particles by `ids`,
-    /// so a sweep visits them in the same order however they are stored.
+    /// Bins the owned particles (the first `owned` entries of `positions`) and
+    /// the other ranks' particles `foreign` (entries after them) into coloured
+    /// cells of edge at least `min_cell`; only cells holding an owned particle
+    /// are kept. The grid is the same on every rank (non-periodic extents are
+    /// reduced over `comm`), and each cell lists its particles by `ids`, so a
+    /// sweep visits them in the same order however they are stored or split.
+    #[allow(clippy::too_many_arguments)]
     pub fn build<const D: usize>(
         &mut self,
         positions: &[Vector<D>],
         ids: &[u64],
+        owned: usize,
+        foreign: &[u32],
         sim_box: &SimBox<D>,
         min_cell: f64,
         comm: &dyn Comm,
     ) {
+        let own = &positions[..owned];
         let mut lo = [0.0; D];
         let mut size = [1.0; D];
         let mut dims = [1usize; D];
@@ -44,7 +62,7 @@ impl ColourCells {
             let (l, extent) = if sim_box.periodic[k] {
                 (sim_box.lo[k], sim_box.length(k))
             } else {
-                let (a, b) = positions
+                let (a, b) = own
                     .iter()
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
                         (a.min(x[k]), b.max(x[k]))
@@ -60,21 +78,40 @@ impl ColourCells {
             dims[k] = nc;
             size[k] = extent / nc as f64;
         }
+        self.size.clear();
+        self.size.extend_from_slice(&size);
         let ncells: usize = dims.iter().product();
-        self.cell_of.clear();
-        self.cell_of.extend(positions.iter().map(|x| {
+        let cell = |x: &Vector<D>| {
             let mut idx = 0;
             for k in (0..D).rev() {
                 let c = (((x[k] - lo[k]) / size[k]).floor().max(0.0) as usize).min(dims[k] - 1);
                 idx = idx * dims[k] + c;
             }
             idx as u32
-        }));
-        counting_sort(&self.cell_of, ncells, &mut self.offsets, &mut self.members);
-        for c in 0..ncells {
-            self.members[self.offsets[c]..self.offsets[c + 1]]
-                .sort_unstable_by_key(|&i| ids[i as usize]);
+        };
+        // the other ranks' particles in a cell with an owned one become rows n, n+1, ...
+        let mut has_owned = vec![false; ncells];
+        self.cell_of.clear();
+        self.cell_of.extend(own.iter().map(cell));
+        for &c in &self.cell_of {
+            has_owned[c as usize] = true;
         }
+        self.owned = owned;
+        self.shared.clear();
+        for &e in foreign {
+            let c = cell(&positions[e as usize]);
+            if has_owned[c as usize] {
+                self.shared.push(e);
+                self.cell_of.push(c);
+            }
+        }
+        counting_sort(&self.cell_of, ncells, &mut self.offsets, &mut self.members);
+        let mut members = std::mem::take(&mut self.members);
+        let entry = |r: u32| self.entry(r as usize);
+        for c in 0..ncells {
+            members[self.offsets[c]..self.offsets[c + 1]].sort_unstable_by_key(|&r| ids[entry(r)]);
+        }
+        self.members = members;
         let colour_of = |c: usize| {
             let (mut rest, mut colour) = (c, 0usize);
             for k in 0..D {
@@ -83,8 +120,36 @@ impl ColourCells {
             }
             colour as u32
         };
-        let colours: Vec<u32> = (0..ncells).map(colour_of).collect();
-        counting_sort(&colours, 1 << D, &mut self.colour_offsets, &mut self.cells);
+        // cells without an owned particle get a colour past the last, never swept
+        let colours: Vec<u32> = (0..ncells)
+            .map(|c| if has_owned[c] { colour_of(c) } else { 1 << D })
+            .collect();
+        counting_sort(
+            &colours,
+            (1 << D) + 1,
+            &mut self.colour_offsets,
+            &mut self.cells,
+        );
+    }
+
+    /// The entry of sweep row `r`.
+    #[inline]
+    pub fn entry(&self, r: usize) -> usize {
+        if r < self.owned {
+            r
+        } else {
+            self.shared[r - self.owned] as usize
+        }
+    }
+
+    /// Other ranks' particles swept here, by entry (rows `owned..`).
+    pub fn shared(&self) -> &[u32] {
+        &self.shared
+    }
+
+    /// The cell edge along axis k.
+    pub fn size(&self, k: usize) -> f64 {
+        self.size[k]
     }
 
     /// The cells of colour `colour`.
@@ -92,7 +157,7 @@ impl ColourCells {
         &self.cells[self.colour_offsets[colour]..self.colour_offsets[colour + 1]]
     }
 
-    /// The particles of cell `cell`.
+    /// The sweep rows of cell `cell`, in ID order.
     pub fn members(&self, cell: usize) -> &[u32] {
         &self.members[self.offsets[cell]..self.offsets[cell + 1]]
     }
@@ -133,7 +198,7 @@ mod tests {
         let radius = 0.11; // 9 cells along x become 8, 6 along y stay 6
         let mut cc = ColourCells::default();
         let ids: Vec<u64> = (0..pts.len() as u64).collect();
-        cc.build(&pts, &ids, &b, radius, &crate::comm::Serial);
+        cc.build(&pts, &ids, pts.len(), &[], &b, radius, &crate::comm::Serial);
         let mut where_ = vec![(0usize, 0usize); pts.len()];
         for colour in 0..4 {
             for &c in cc.cells_of(colour) {

@@ -12,6 +12,9 @@ pub enum ErrorKind {
     NonPhysical,
     /// internal: a support radius outgrew the ghost layer, which must be rebuilt wider
     GhostsTooNarrow,
+    /// internal: a scheme's cells reach past the other ranks' copies
+    /// ([`crate::scheme::Scheme::ghost_depth`]); the ghost layer must be rebuilt deeper
+    GhostsTooShallow,
 }
 
 #[derive(Clone, Debug, PartialEq)]

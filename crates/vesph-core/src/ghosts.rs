@@ -8,6 +8,14 @@
 //! changes a field, [`GhostLayer::refresh`] (every field) or
 //! [`GhostLayer::copy_field`] (one) brings the copies up to date, locally and
 //! through the [`Comm`], so a pass never knows where a neighbour lives.
+//!
+//! A scheme that updates particles in whole cells (the volume scheme's SOR)
+//! asks for a `depth` besides the support margin: other ranks' particles
+//! within `margin + depth` of this rank's box are copied, so that every
+//! particle sharing a cell with an owned one is here together with all its
+//! neighbours, and the rank can sweep such a cell whole, exactly as one rank
+//! would. Periodic images need no depth: cells are laid over the box, so an
+//! image never shares a cell with an owned particle.
 
 use std::sync::{Arc, Mutex};
 
@@ -56,11 +64,18 @@ pub struct GhostLayer<const D: usize> {
     pub origins: Vec<GhostOrigin<D>>,
     /// every point within this distance of a rank's particles has its ghosts
     pub margin: f64,
+    /// the extra reach per axis of other ranks' copies (see the module notes)
+    depth: Vector<D>,
     comm: Arc<dyn Comm>,
     /// per rank: the owned particles (index, periodic shift) it receives from here
     sends: Vec<Vec<(u32, Vector<D>)>>,
     /// ghosts received from other ranks (after the local images)
     remote: usize,
+    /// per ghost entry: where its current value lives (see [`Self::resolve`])
+    canonical: Vec<u32>,
+    /// other ranks' particles at their own positions (copies that are not
+    /// periodic images), by entry
+    foreign: Vec<u32>,
     buffers: Mutex<Buffers>,
 }
 
@@ -75,9 +90,12 @@ impl<const D: usize> GhostLayer<D> {
         GhostLayer {
             origins: Vec::new(),
             margin: 0.0,
+            depth: [0.0; D],
             comm,
             sends: Vec::new(),
             remote: 0,
+            canonical: Vec::new(),
+            foreign: Vec::new(),
             buffers: Mutex::new(Buffers::default()),
         }
     }
@@ -88,17 +106,27 @@ impl<const D: usize> GhostLayer<D> {
 
     /// Lays down the ghosts for supports up to `margin`: periodic images of
     /// owned particles within `margin` of a periodic face, and copies of the
-    /// owned particles (or their images) within `margin` of another rank's
-    /// particles' bounding box.
-    pub fn build(&mut self, parts: &mut Particles<D>, sim_box: &SimBox<D>, margin: f64) {
+    /// owned particles (or their images) within `margin + depth[k]` along
+    /// each axis k of another rank's particles' bounding box.
+    pub fn build(
+        &mut self,
+        parts: &mut Particles<D>,
+        sim_box: &SimBox<D>,
+        margin: f64,
+        depth: Vector<D>,
+    ) {
         parts.truncate_ghosts();
         self.origins.clear();
+        self.canonical.clear();
+        self.foreign.clear();
         self.margin = margin;
+        self.depth = depth;
         self.remote = 0;
         let (me, size) = (self.comm.rank(), self.comm.size());
         if !sim_box.periodic.iter().any(|&p| p) && size == 1 {
             return;
         }
+        let widen: Vector<D> = std::array::from_fn(|k| margin + depth[k]);
         // every rank's bounding box, widened by the margin
         let mut boxes: Vec<(Vector<D>, Vector<D>)> = Vec::new();
         if size > 1 {
@@ -115,8 +143,8 @@ impl<const D: usize> GhostLayer<D> {
                 .map(|r| {
                     let w = &all[2 * D * r..2 * D * (r + 1)];
                     (
-                        std::array::from_fn(|k| w[k] - margin),
-                        std::array::from_fn(|k| w[D + k] + margin),
+                        std::array::from_fn(|k| w[k] - widen[k]),
+                        std::array::from_fn(|k| w[D + k] + widen[k]),
                     )
                 })
                 .collect();
@@ -129,7 +157,7 @@ impl<const D: usize> GhostLayer<D> {
         let mut reach = [0i64; D];
         for k in 0..D {
             if sim_box.periodic[k] {
-                reach[k] = (margin / sim_box.length(k)).ceil() as i64;
+                reach[k] = (widen[k] / sim_box.length(k)).ceil() as i64;
             }
         }
         let shifts = image_shifts(sim_box, &reach);
@@ -141,8 +169,8 @@ impl<const D: usize> GhostLayer<D> {
             for shift in &shifts {
                 for (r, (lo, hi)) in boxes.iter().enumerate() {
                     let overlaps = (0..D).all(|k| {
-                        lo_me[k] + margin + shift[k] <= hi[k]
-                            && hi_me[k] - margin + shift[k] >= lo[k]
+                        lo_me[k] + widen[k] + shift[k] <= hi[k]
+                            && hi_me[k] - widen[k] + shift[k] >= lo[k]
                     });
                     if r != me && overlaps {
                         pairs.push((r, *shift));
@@ -177,19 +205,70 @@ impl<const D: usize> GhostLayer<D> {
         }
         for o in &self.origins {
             parts.push_ghost(o.source, &o.shift);
+            self.canonical.push(o.source as u32);
         }
         if size > 1 {
-            let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
-            let b = &mut *b;
+            let mut guard = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+            let b = &mut *guard;
+            // the first message also says which copies are periodic images
             self.pack(parts, &mut b.send, |p, i, shift, out| {
-                p.pack_visible(i, shift, out)
+                p.pack_visible(i, shift, out);
+                out.push(shift.iter().any(|&c| c != 0.0) as u8 as f64);
             });
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
             let mut at = 0;
+            let mut images = Vec::new();
             while at < b.recv.len() {
+                let entry = parts.len() as u32;
                 at += parts.push_visible(&b.recv[at..]);
+                if b.recv[at] != 0.0 {
+                    images.push(entry);
+                } else {
+                    self.foreign.push(entry);
+                }
+                at += 1;
                 self.remote += 1;
             }
+            drop(guard);
+            self.resolve_images(parts, &images);
+        }
+    }
+
+    /// Points every ghost from another rank at the copy whose value a sweep
+    /// updates: an image of a particle whose own copy is also here reads that
+    /// copy (as a local image reads its owned source); anything else reads itself.
+    fn resolve_images(&mut self, parts: &Particles<D>, images: &[u32]) {
+        let first = parts.n_real + self.origins.len();
+        self.canonical
+            .extend((first..parts.len()).map(|e| e as u32));
+        let mut by_id: Vec<(u64, u32)> = self
+            .foreign
+            .iter()
+            .map(|&e| (parts.id[e as usize], e))
+            .collect();
+        by_id.sort_unstable();
+        for &e in images {
+            let id = parts.id[e as usize];
+            if let Ok(k) = by_id.binary_search_by_key(&id, |&(i, _)| i) {
+                self.canonical[e as usize - parts.n_real] = by_id[k].1;
+            }
+        }
+    }
+
+    /// Other ranks' particles at their own positions (not periodic images):
+    /// those that can share a cell with an owned particle.
+    pub fn foreign(&self) -> &[u32] {
+        &self.foreign
+    }
+
+    /// Per axis, how far from an owned particle every other rank's particle
+    /// is here together with all its neighbours (supports up to `margin`);
+    /// unbounded on one rank, where there are no other ranks' particles.
+    pub fn complete_within(&self) -> Vector<D> {
+        if self.comm.size() == 1 {
+            [f64::INFINITY; D]
+        } else {
+            self.depth
         }
     }
 
@@ -259,15 +338,15 @@ impl<const D: usize> GhostLayer<D> {
     }
 
     /// Where entry j's current value is read: its owned source for a local
-    /// periodic image (so an in-place sweep sees its own updates), the entry
-    /// itself for an owned particle or a ghost from another rank (refreshed by
-    /// [`Self::copy_field`]).
+    /// periodic image, the particle's own copy for an image from another rank
+    /// whose own copy is also here (so an in-place sweep sees its own
+    /// updates), the entry itself otherwise (refreshed by [`Self::copy_field`]).
     #[inline]
     pub fn resolve(&self, j: usize, n_real: usize) -> usize {
-        if j < n_real || j >= n_real + self.origins.len() {
+        if j < n_real {
             j
         } else {
-            self.origins[j - n_real].source
+            self.canonical[j - n_real] as usize
         }
     }
 

@@ -554,7 +554,9 @@ impl<const D: usize> Simulation<D> {
         let report = loop {
             // neighbours: ghosts then cells (periodic images are ghosts)
             let clock = Instant::now();
-            self.ghosts.build(&mut self.parts, &self.sim_box, margin);
+            let depth = self.scheme.ghost_depth();
+            self.ghosts
+                .build(&mut self.parts, &self.sim_box, margin, depth);
             // cells of half a support: a query visits ~2.3x fewer candidates than with whole supports
             self.grid.build(&self.parts.position, 0.5 * margin / 1.1);
             self.timings.neighbours += clock.elapsed().as_secs_f64();
@@ -567,7 +569,11 @@ impl<const D: usize> Simulation<D> {
                 kernel: &self.kernel,
                 eos: self.eos.as_ref(),
                 settings: &self.config.smoothing,
-                reach: Reach(if periodic { margin } else { f64::INFINITY }),
+                reach: Reach(if periodic || self.comm.size() > 1 {
+                    margin
+                } else {
+                    f64::INFINITY
+                }),
                 active: if subset && self.scheme.local_volumes() {
                     Some(&self.active)
                 } else {
@@ -585,6 +591,8 @@ impl<const D: usize> Simulation<D> {
                     let wanted: f64 = e.message.parse().unwrap_or(2.0 * margin);
                     margin = (1.3 * wanted).clamp(1.5 * margin, 4.0 * margin);
                 }
+                // the scheme now asks for deeper copies: build them and solve again
+                Err(e) if e.kind == ErrorKind::GhostsTooShallow && attempts < 12 => {}
                 Err(e) => return Err(e.context(where_("volume"))),
             }
         };

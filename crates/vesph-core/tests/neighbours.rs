@@ -109,7 +109,7 @@ fn check<const D: usize>(n: usize, lengths: [f64; D], periodic: [bool; D], radiu
         (0..n as u64).collect(),
     );
     let mut ghosts = GhostLayer::default();
-    ghosts.build(&mut parts, &b, radius);
+    ghosts.build(&mut parts, &b, radius, [0.0; D]);
     let mut grid = CellGrid::default();
     grid.build(&parts.position, radius);
     for i in 0..n {

@@ -143,6 +143,13 @@ pub trait Scheme<const D: usize>: Send + Sync {
     fn local_volumes(&self) -> bool {
         false
     }
+    /// Per axis, how far past an owned particle the scheme's passes update
+    /// particles (beyond their supports), so that other ranks' particles there
+    /// must come with all their neighbours ([`crate::ghosts`]). Zero for
+    /// passes that update owned particles only.
+    fn ghost_depth(&self) -> [f64; D] {
+        [0.0; D]
+    }
     /// Computes every owned particle's volume, h and y at the current positions.
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport>;
     /// After the force pass: the rate of the scheme's evolved variable

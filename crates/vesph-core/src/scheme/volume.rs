@@ -92,6 +92,8 @@ pub struct VolumeScheme {
     divcurl: Vec<(f64, f64, u32)>,
     colours: ColourCells,
     rows: SparseRows,
+    /// per axis, how far past an owned particle the sweep cells reach (last step, with room)
+    depth: [f64; 3],
 }
 
 impl VolumeScheme {
@@ -106,32 +108,33 @@ impl VolumeScheme {
             divcurl: Vec::new(),
             colours: ColourCells::default(),
             rows: SparseRows::default(),
+            depth: [0.0; 3],
         }
     }
 
     /// One SOR sweep in cell-parity order (see [`crate::colour`]), each cell's
-    /// particles in ID order. With several MPI ranks a cell may straddle two
-    /// ranks; each then sweeps its own part, seeing the other's values as of
-    /// the previous colour.
+    /// particles in ID order. A cell holding particles of several MPI ranks is
+    /// swept whole by each of them, so the sweep does not depend on the split.
     fn sor_sweep<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>, omega: f64) {
         let n = pass.parts.n_real;
         let ghosts = pass.ghosts;
         for colour in 0..(1usize << D) {
             let shared = Shared(pass.parts.volume.as_mut_ptr());
-            self.colours.cells_of(colour).par_iter().for_each(|&c| {
+            let colours = &self.colours;
+            colours.cells_of(colour).par_iter().for_each(|&c| {
                 let shared = shared;
-                for &i in self.colours.members(c as usize) {
-                    let i = i as usize;
+                for &r in colours.members(c as usize) {
+                    let (r, i) = (r as usize, colours.entry(r as usize));
                     // SAFETY: cells are no smaller than every support radius and
                     // have an even count along periodic axes, so every neighbour
-                    // of i (through a periodic image or not) is owned by i's own
-                    // cell, swept by this thread in sequence, or by a cell of
-                    // another colour, not written during this colour (ghosts
-                    // from other ranks are only written between colours). No
-                    // entry is read while another thread writes it.
+                    // of i (through a periodic image or not, resolved to the
+                    // particle's own entry) lies in i's own cell, swept by this
+                    // thread in sequence, or in a cell of another colour, not
+                    // written during this colour. No entry is read while
+                    // another thread writes it.
                     let (off, diag) = self
                         .rows
-                        .row(i, |j| unsafe { *shared.0.add(ghosts.resolve(j, n)) });
+                        .row(r, |j| unsafe { *shared.0.add(ghosts.resolve(j, n)) });
                     unsafe {
                         let v = shared.0.add(i);
                         *v = (1.0 - omega) * *v + omega * (1.0 - off) / diag;
@@ -256,6 +259,10 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         ForceForm::VolumeElement
     }
 
+    fn ghost_depth(&self) -> [f64; D] {
+        std::array::from_fn(|k| self.depth[k])
+    }
+
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
         let n = pass.parts.n_real;
         let gamma_k = pass.kernel.support_ratio();
@@ -300,16 +307,32 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         }
         report.max_support = max_support;
         pass.ghosts.refresh(pass.parts);
-        self.rows.build(pass, max_support);
         if let VolumeSolver::Sor { .. } = self.s.solver {
             let p = &pass.parts;
             self.colours.build(
-                &p.position[..n],
-                &p.id[..n],
+                &p.position,
+                &p.id,
+                n,
+                pass.ghosts.foreign(),
                 pass.sim_box,
                 max_support,
                 pass.ghosts.comm(),
             );
+            // a cell is swept whole: its particles need all their neighbours here
+            let complete = pass.ghosts.complete_within();
+            self.depth = [0.0; 3];
+            for (k, &c) in complete.iter().enumerate() {
+                self.depth[k] = 1.1 * self.colours.size(k);
+                if self.colours.size(k) > c {
+                    return Err(Error {
+                        kind: ErrorKind::GhostsTooShallow,
+                        message: format!("{}", self.depth[k]),
+                    });
+                }
+            }
+            self.rows.build(pass, max_support, self.colours.shared());
+        } else {
+            self.rows.build(pass, max_support, &[]);
         }
         let (sweeps, (residual, worst)) = match self.s.solver {
             VolumeSolver::Sor { omega } => {

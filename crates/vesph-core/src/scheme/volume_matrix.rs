@@ -1,9 +1,11 @@
 //! The volume scheme's matrix A_ij = ½[W(r_ij, h_i) + W(r_ij, h_j)], built once
 //! per step in compressed rows so that every sweep is a plain sparse product.
 //!
-//! Columns hold the *owned* particle behind each neighbour (a ghost's
-//! source), so products read current values and need no ghost refresh. The
-//! same gather yields the V-independent parts of the Balsara inputs.
+//! Columns hold neighbour entries; products read them through
+//! [`crate::ghosts::GhostLayer::resolve`], so a periodic image reads its
+//! particle's current value. Rows `n..` are other ranks' particles that this
+//! rank sweeps (see [`crate::colour`]). The same gather yields the
+//! V-independent parts of the Balsara inputs.
 
 use rayon::prelude::*;
 
@@ -31,11 +33,20 @@ pub struct SparseRows {
 }
 
 impl SparseRows {
-    /// Builds the rows of every owned particle: pairs with r < max(H_i, H_j).
-    pub fn build<const D: usize>(&mut self, pass: &DensityPass<'_, D>, search: f64) {
+    /// Builds the rows of every owned particle, then of the entries `extra`:
+    /// pairs with r < max(H_i, H_j).
+    pub fn build<const D: usize>(&mut self, pass: &DensityPass<'_, D>, search: f64, extra: &[u32]) {
         let p = &*pass.parts;
         let (k, grid) = (pass.kernel, pass.grid);
-        let n = p.n_real;
+        let owned = p.n_real;
+        let n = owned + extra.len();
+        let entry = |r: usize| {
+            if r < owned {
+                r
+            } else {
+                extra[r - owned] as usize
+            }
+        };
         let gamma_k = k.support_ratio();
         let visit = |i: usize, f: &mut dyn FnMut(usize, f64, f64, f64)| {
             let (xi, hi) = (p.position[i], p.h[i]);
@@ -56,8 +67,9 @@ impl SparseRows {
             });
         };
         self.counts.resize(n, 0);
-        self.counts.par_iter_mut().enumerate().for_each(|(i, c)| {
+        self.counts.par_iter_mut().enumerate().for_each(|(r, c)| {
             // distances only: the kernel is evaluated once, in the filling pass
+            let i = entry(r);
             let (xi, hs) = (p.position[i], gamma_k * p.h[i]);
             let mut m = 0;
             grid.for_each_candidate(&xi, search.max(hs), |j| {
@@ -89,13 +101,14 @@ impl SparseRows {
         self.diagonal
             .par_iter_mut()
             .enumerate()
-            .for_each(|(i, diag)| {
+            .for_each(|(r, diag)| {
                 let (cols, vals, grads, dens) = (cols, vals, grads, dens);
-                let mut at = offsets[i];
+                let i = entry(r);
+                let mut at = offsets[r];
                 let mut n_i = k.w(0.0, p.h[i]);
                 visit(i, &mut |j, a, g, w| {
                     n_i += w;
-                    // SAFETY: row i owns entries offsets[i]..offsets[i+1], and the
+                    // SAFETY: row r owns entries offsets[r]..offsets[r+1], and the
                     // second visit finds the same neighbours as the counting one.
                     unsafe {
                         *cols.0.add(at) = j as u32;
@@ -105,12 +118,12 @@ impl SparseRows {
                     at += 1;
                 });
                 *diag = k.w(0.0, p.h[i]);
-                // SAFETY: entry i belongs to this row alone
-                unsafe { *dens.0.add(i) = n_i };
+                // SAFETY: entry r belongs to this row alone
+                unsafe { *dens.0.add(r) = n_i };
             });
     }
 
-    /// (Σ_{j≠i} A_ij x_src(j), A_ii), reading `x` through `read`.
+    /// (Σ_{j≠i} A_ij x_j, A_ii) for row `i`, reading `x` through `read`.
     #[inline(always)]
     pub fn row(&self, i: usize, read: impl Fn(usize) -> f64) -> (f64, f64) {
         let (a, b) = (self.offsets[i], self.offsets[i + 1]);
