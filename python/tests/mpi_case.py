@@ -2,7 +2,8 @@
 plainly, for the serial reference): PROBLEM DIM RESOLUTION SCHEME[:SOLVER] STEPS OUT.
 
 Takes STEPS global steps and writes the particle arrays, sorted by ID, and the
-time to OUT (.npz) from rank 0. With CHECKPOINT_AT, the run stops there,
+time to OUT (.npz) from rank 0. With INDIVIDUAL_STEPS set, the steps are
+individual (each engine step is a cycle through the time bins). With CHECKPOINT_AT, the run stops there,
 writes a checkpoint, and a new engine resumed from it takes the rest.
 """
 
@@ -32,6 +33,8 @@ def strip(resolution, **params):
 def main(problem, dim, resolution, scheme, steps, out):
     name, _, solver = scheme.partition(":")
     extra = {"scheme_solver": solver} if solver else {}
+    if os.environ.get("INDIVIDUAL_STEPS"):
+        extra["individual_steps"] = True
     if problem == "strip":
         sim = strip(resolution, scheme=name, threads=1, **extra)
     else:
@@ -53,8 +56,10 @@ def main(problem, dim, resolution, scheme, steps, out):
         engine.step()
     a = engine.arrays()
     order = np.argsort(a["ids"])
+    # particle updates over every rank: which time bins the particles took
+    updates = engine.gather_words(np.array([float(engine.timings()["particle_updates"])])).sum()
     if RANK == 0:
-        np.savez(out, time=engine.time, **{k: np.asarray(v)[order] for k, v in a.items()})
+        np.savez(out, time=engine.time, updates=updates, boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@ the serial run: 3-D Sod, 2-D Kelvin-Helmholtz and a periodic strip narrower
 than two supports (particles neighbour their own images, one SOR cell spans
 its height) on 2 and 4 ranks (4 oversubscribed on 2 cores), for every scheme,
 past the re-sort at step 32 where particles migrate between ranks; and a
-restart under MPI.
+restart under MPI; and individual time steps on several ranks.
 
 Summation order differs with the decomposition, so the runs agree to
 round-off, not bit for bit: 1e-10 relative. The volume scheme's SOR sweeps a
@@ -91,11 +91,43 @@ def test_volume_scheme_with_cg_matches_the_serial_run(ranks, tmp_path):
     assert worst_difference(ref, got) < 1e-10
 
 
-def test_restart_under_mpi_continues_the_run(tmp_path):
-    ref = launch(2, "sod-3d", "disph", tmp_path / "straight.npz")
-    got = launch(2, "sod-3d", "disph", tmp_path / "resumed.npz",
-                 {"CHECKPOINT_AT": "20", "CHECKPOINT_DIR": str(tmp_path / "ck")})
+INDIVIDUAL = {"INDIVIDUAL_STEPS": "1"}
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
+@pytest.mark.parametrize("scheme,case", [("ssph", "sod-3d"), ("disph", "sod-3d"), ("volume", "sod-3d"),
+                                         ("pa", "strip-2d")])
+def test_individual_steps_under_mpi_match_the_serial_run(scheme, case, ranks, tmp_path):
+    # 34 cycles through the time bins, with the limiter's wake-ups crossing ranks
+    ref = launch(0, case, scheme, tmp_path / "serial.npz", INDIVIDUAL)
+    got = launch(ranks, case, scheme, tmp_path / "mpi.npz", INDIVIDUAL)
+    n = len(ref["ids"])
+    # the particles took different bins: fewer updates than all of them at every bin boundary
+    # (on Sod 15-33% fewer; pa, which stalls on Sod with individual steps, runs the strip: 1% fewer)
+    assert ref["updates"] < (0.99 if case == "strip-2d" else 0.9) * n * ref["boundaries"]
+    assert got["updates"] == ref["updates"]  # the same bins, particle for particle
     assert worst_difference(ref, got) < 1e-10
+
+
+@pytest.mark.parametrize("extra", [{}, INDIVIDUAL], ids=["global-steps", "individual-steps"])
+def test_restart_under_mpi_continues_the_run(extra, tmp_path):
+    ref = launch(2, "sod-3d", "disph", tmp_path / "straight.npz", extra)
+    got = launch(2, "sod-3d", "disph", tmp_path / "resumed.npz",
+                 {"CHECKPOINT_AT": "20", "CHECKPOINT_DIR": str(tmp_path / "ck"), **extra})
+    assert worst_difference(ref, got) < 1e-10
+
+
+def test_strong_scaling_bench_runs_one_box_on_one_and_two_ranks():
+    cmd = [sys.executable, "-m", "vesph.cli", "bench", "--ranks", "1,2", "--n", "4096", "--steps", "1",
+           "--schemes", "disph", "--json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    import json
+
+    by_ranks = json.loads(r.stdout)["disph"]
+    assert [by_ranks[k]["ranks"] for k in ("1", "2")] == [1, 2]
+    assert by_ranks["1"]["N"] == by_ranks["2"]["N"] == 16**3
+    assert by_ranks["1"]["speed_up"] == 1.0 and by_ranks["2"]["speed_up"] > 0
 
 
 def test_vesph_run_under_mpirun_writes_one_snapshot_set(tmp_path):

@@ -20,6 +20,8 @@ pub trait Comm: Send + Sync {
     fn exchange(&self, send: &[Vec<f64>], recv: &mut Vec<f64>, counts: &mut Vec<usize>);
     /// Every rank's `local` words, concatenated in rank order, on every rank.
     fn gather_all(&self, local: &[f64]) -> Vec<f64>;
+    /// The minimum of an integer over all ranks (timeline ticks exceed f64's 2^53).
+    fn min_u64(&self, x: u64) -> u64;
 
     fn is_parallel(&self) -> bool {
         self.size() > 1
@@ -77,5 +79,9 @@ impl Comm for Serial {
 
     fn gather_all(&self, local: &[f64]) -> Vec<f64> {
         local.to_vec()
+    }
+
+    fn min_u64(&self, x: u64) -> u64 {
+        x
     }
 }

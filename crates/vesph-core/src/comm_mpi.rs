@@ -124,4 +124,11 @@ impl Comm for Mpi {
         }
         out
     }
+
+    fn min_u64(&self, x: u64) -> u64 {
+        let mut out = x;
+        self.world()
+            .all_reduce_into(&x, &mut out, SystemOperation::min());
+        out
+    }
 }

@@ -71,6 +71,8 @@ pub struct GhostLayer<const D: usize> {
     sends: Vec<Vec<(u32, Vector<D>)>>,
     /// ghosts received from other ranks (after the local images)
     remote: usize,
+    /// how many of them came from each rank, in rank order
+    received: Vec<usize>,
     /// per ghost entry: where its current value lives (see [`Self::resolve`])
     canonical: Vec<u32>,
     /// other ranks' particles at their own positions (copies that are not
@@ -94,6 +96,7 @@ impl<const D: usize> GhostLayer<D> {
             comm,
             sends: Vec::new(),
             remote: 0,
+            received: Vec::new(),
             canonical: Vec::new(),
             foreign: Vec::new(),
             buffers: Mutex::new(Buffers::default()),
@@ -218,7 +221,19 @@ impl<const D: usize> GhostLayer<D> {
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
             let mut at = 0;
             let mut images = Vec::new();
+            let ends: Vec<usize> = b
+                .counts
+                .iter()
+                .scan(0, |end, &c| {
+                    *end += c;
+                    Some(*end)
+                })
+                .collect();
+            self.received.clear();
+            self.received.resize(size, 0);
             while at < b.recv.len() {
+                let from = ends.partition_point(|&e| e <= at);
+                self.received[from] += 1;
                 let entry = parts.len() as u32;
                 at += parts.push_visible(&b.recv[at..]);
                 if b.recv[at] != 0.0 {
@@ -251,6 +266,35 @@ impl<const D: usize> GhostLayer<D> {
             let id = parts.id[e as usize];
             if let Ok(k) = by_id.binary_search_by_key(&id, |&(i, _)| i) {
                 self.canonical[e as usize - parts.n_real] = by_id[k].1;
+            }
+        }
+    }
+
+    /// The reverse of [`Self::copy_field`] for a minimum: every owned entry of
+    /// `field` becomes the least of itself and all its ghost copies' values,
+    /// here and on the ranks that hold copies of it.
+    pub fn min_into_owners(&self, field: &mut [f64], n_real: usize) {
+        for (g, o) in self.origins.iter().enumerate() {
+            field[o.source] = field[o.source].min(field[n_real + g]);
+        }
+        if self.comm.size() > 1 {
+            let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+            let b = &mut *b;
+            b.send.resize_with(self.sends.len(), Vec::new);
+            let mut at = n_real + self.origins.len();
+            for (r, &count) in self.received.iter().enumerate() {
+                b.send[r].clear();
+                b.send[r].extend_from_slice(&field[at..at + count]);
+                at += count;
+            }
+            self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
+            // each rank answers in the order of the list this rank sent it
+            let mut at = 0;
+            for list in &self.sends {
+                for &(i, _) in list {
+                    field[i as usize] = field[i as usize].min(b.recv[at]);
+                    at += 1;
+                }
             }
         }
     }

@@ -8,6 +8,9 @@
 //! - gather: an active particle takes at most 4× its neighbours' steps;
 //! - scatter (wake-up): a neighbour whose step is longer than 4× an active
 //!   particle's new step is told so, and the integrator cuts its step short.
+//!
+//! The scatter writes every entry, ghosts included; the integrator brings the
+//! ghosts' wake-ups home to their owners (across ranks too) before it uses them.
 
 use std::cell::RefCell;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -19,7 +22,7 @@ use crate::geometry::{dot, sub, Vector};
 use crate::timeline::LIMITER_RATIO;
 
 thread_local! {
-    /// the owned particles behind the neighbours of the particle being limited
+    /// the entries whose values the neighbours of the particle being limited hold
     static NEIGHBOURS: RefCell<Vec<u32>> = const { RefCell::new(Vec::new()) };
 }
 
@@ -30,19 +33,20 @@ pub struct Neighbourhood<'a, const D: usize> {
     pub position: &'a [Vector<D>],
     /// 1/H of every entry; the grid's per-cell supports are set from it
     pub inv_support: &'a [f64],
-    /// the owned particle behind each entry
-    pub source: &'a (dyn Fn(usize) -> usize + Sync),
+    /// the entry holding each entry's current values
+    /// ([`crate::ghosts::GhostLayer::resolve`]): an image's particle
+    pub resolve: &'a (dyn Fn(usize) -> usize + Sync),
 }
 
 /// For each active particle `active[k]`: limits `wanted[k]` (seconds) to
-/// LIMITER_RATIO × the shortest `current` step (seconds, per owned particle)
-/// among its neighbours, and lowers `wake[j]` (f64 bits, per owned particle;
-/// start it at +∞) to LIMITER_RATIO × the limited step for every neighbour j
-/// that is active or whose current step is longer than that.
+/// LIMITER_RATIO × the shortest `current` step (seconds, per entry, ghosts
+/// included) among its neighbours, and lowers `wake[j]` (f64 bits, per
+/// entry; start it at +∞) to LIMITER_RATIO × the limited step for every
+/// neighbour j. Only a neighbour that is active or whose current step is
+/// longer than its least wake-up is to be woken ([`needs_waking`]).
 pub fn limit<const D: usize>(
     nb: &Neighbourhood<'_, D>,
     active: &[u32],
-    is_active: &[bool],
     current: &[f64],
     wanted: &mut [f64],
     wake: &[AtomicU64],
@@ -65,7 +69,7 @@ pub fn limit<const D: usize>(
                     let r2 = dot(&d, &d);
                     let inv_min = inv_i.min(nb.inv_support[j]);
                     if r2 * inv_min * inv_min < 1.0 {
-                        let s = (nb.source)(j);
+                        let s = (nb.resolve)(j);
                         if s != i {
                             shortest = shortest.min(current[s]);
                             neighbours.push(s as u32);
@@ -77,12 +81,17 @@ pub fn limit<const D: usize>(
                 let cap = ratio * *want;
                 let bits = cap.to_bits();
                 for &s in neighbours.iter() {
-                    let s = s as usize;
-                    if is_active[s] || current[s] > cap {
-                        // positive floats order like their bit patterns
-                        wake[s].fetch_min(bits, Ordering::Relaxed);
-                    }
+                    // positive floats order like their bit patterns
+                    wake[s as usize].fetch_min(bits, Ordering::Relaxed);
                 }
             })
         });
+}
+
+/// Whether a particle told `cap` (its least wake-up, ∞ for none) must take
+/// it: when active, or asleep on a longer step. (The least cap decides: the
+/// caps below `current` are empty exactly when the least one is not below it.)
+#[inline]
+pub fn needs_waking(cap: f64, active: bool, current: f64) -> bool {
+    cap.is_finite() && (active || current > cap)
 }

@@ -195,10 +195,12 @@ pub struct Simulation<const D: usize> {
     is_active: Vec<bool>,
     all_active: bool,
     /// limiter scratch: wanted steps of the active particles, current step of
-    /// every owned particle, and the wake-up caps (f64 bits)
+    /// every entry (ghosts copied), and the wake-up caps (f64 bits, per entry)
     wanted: Vec<f64>,
     current: Vec<f64>,
     wake: Vec<AtomicU64>,
+    /// per entry: the least wake-up, brought home to the owned particles
+    cap: Vec<f64>,
     pool: rayon::ThreadPool,
     /// the other ranks (one process: [`Serial`]) and this rank's stretch of the curve
     comm: Arc<dyn Comm>,
@@ -282,12 +284,6 @@ impl<const D: usize> Simulation<D> {
     /// (whole) initial conditions and keeps its own stretch of the curve.
     pub fn with_comm(ic: InitialState<D>, config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
         validate_config(&config)?;
-        if comm.is_parallel() && config.individual_steps {
-            return Err(Error::invalid(
-                "individual time steps are not available with several MPI ranks yet; \
-                 set time.individual_steps: false",
-            ));
-        }
         let n = ic.position.len();
         if n == 0 {
             return Err(Error::invalid("the initial conditions hold no particles"));
@@ -383,6 +379,7 @@ impl<const D: usize> Simulation<D> {
             wanted: Vec::new(),
             current: Vec::new(),
             wake: Vec::new(),
+            cap: Vec::new(),
             pool,
             comm,
             domain,

@@ -13,6 +13,19 @@ pub const CYCLE_TICKS: u64 = 1 << 56;
 /// neighbour's.
 pub const LIMITER_RATIO: u64 = 4;
 
+/// Relative slack when seconds become ticks (see [`ticks_of`]).
+const TIE: f64 = 1e-12;
+
+/// `seconds` in ticks of `tick` seconds, a value within 1e-12 below a whole
+/// number of ticks taken as that number. Steps tie at bin boundaries
+/// systematically (the cycle is the longest step, and the limiter makes
+/// many steps 4× the same neighbour's), and a tie must fall the same way
+/// whatever order the sums were taken in, on one rank or many.
+#[inline]
+pub fn ticks_of(seconds: f64, tick: f64) -> f64 {
+    seconds / tick * (1.0 + TIE)
+}
+
 /// The largest power of two ≤ `ticks` (at least 1, at most a cycle).
 #[inline]
 pub fn pow2_floor(ticks: f64) -> u64 {
@@ -41,7 +54,7 @@ pub fn longest_from(now: u64) -> u64 {
 /// with `tick` seconds per tick: a power of two, aligned at `now`.
 #[inline]
 pub fn step_ticks(seconds: f64, tick: f64, now: u64) -> u64 {
-    pow2_floor(seconds / tick).min(longest_from(now))
+    pow2_floor(ticks_of(seconds, tick)).min(longest_from(now))
 }
 
 /// Where a step cut short at tick `now` by a wake-up to at most `limit`
@@ -71,5 +84,14 @@ mod tests {
         // woken at tick 13 with a limit of 6 ticks: steps of 4, so it ends at 16
         assert_eq!(woken_end(13, 6), 16);
         assert_eq!(woken_end(16, 4), 20);
+    }
+
+    #[test]
+    fn a_step_a_rounding_short_of_a_bin_boundary_takes_that_bin() {
+        let tick = 0.3 / CYCLE_TICKS as f64;
+        let eighth = 0.3 / 8.0;
+        assert_eq!(step_ticks(eighth, tick, 0), CYCLE_TICKS / 8);
+        assert_eq!(step_ticks(eighth * (1.0 - 4e-16), tick, 0), CYCLE_TICKS / 8);
+        assert_eq!(step_ticks(eighth * (1.0 - 1e-9), tick, 0), CYCLE_TICKS / 16);
     }
 }

@@ -26,7 +26,7 @@ use super::{advance_energy, close_kick, Simulation};
 use crate::error::{Error, Result};
 use crate::limiter::{self, Neighbourhood};
 use crate::particles::Particles;
-use crate::timeline::{step_ticks, woken_end, CYCLE_TICKS};
+use crate::timeline::{step_ticks, ticks_of, woken_end, CYCLE_TICKS};
 
 /// The opening half kick of particle i's step: half-step values from the current ones.
 #[inline]
@@ -41,7 +41,8 @@ fn open_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) {
 impl<const D: usize> Simulation<D> {
     /// At a synchronisation point (every particle active, forces fresh):
     /// each particle's next step from its CFL condition and the limiter,
-    /// stored in `parts.step_length`. Returns the cycle length to take next.
+    /// stored in `parts.step_length`. Returns the cycle length to take next
+    /// (the same on every rank).
     pub(super) fn plan_steps(&mut self) -> f64 {
         let n = self.parts.n_real;
         self.activate_all();
@@ -55,38 +56,51 @@ impl<const D: usize> Simulation<D> {
             self.current.extend_from_slice(&self.wanted);
             self.run_limiter();
             for i in 0..n {
-                let cap = f64::from_bits(self.wake[i].load(Ordering::Relaxed));
-                self.wanted[i] = self.wanted[i].min(cap);
+                self.wanted[i] = self.wanted[i].min(self.cap[i]);
             }
         }
         self.parts.step_length[..n].copy_from_slice(&self.wanted);
-        self.wanted
-            .iter()
-            .fold(0.0, |a: f64, &b| a.max(b))
-            .min(self.config.dt_max)
+        let longest = self.wanted.iter().fold(0.0, |a: f64, &b| a.max(b));
+        self.comm.max_f64(longest).min(self.config.dt_max)
     }
 
-    /// Resets the wake-up caps and runs the limiter for the active particles.
+    /// Runs the limiter for the active particles with the owned particles'
+    /// `current` steps; leaves in `cap[i]` each owned particle's wake-up (∞
+    /// for none), its ghosts' wake-ups here and on other ranks included.
     fn run_limiter(&mut self) {
-        let n = self.parts.n_real;
-        if self.wake.len() != n {
-            self.wake = (0..n).map(|_| Default::default()).collect();
+        let (n, len) = (self.parts.n_real, self.parts.len());
+        self.current.resize(len, 0.0);
+        self.ghosts.copy_field(&mut self.current, n);
+        if self.wake.len() != len {
+            self.wake = (0..len).map(|_| Default::default()).collect();
         }
         for w in &self.wake {
             w.store(f64::INFINITY.to_bits(), Ordering::Relaxed);
         }
         let ghosts = &self.ghosts;
-        let source = move |j: usize| ghosts.source(j, n);
+        let resolve = move |j: usize| ghosts.resolve(j, n);
         let nb = Neighbourhood {
             grid: &self.grid,
             position: &self.parts.position,
             inv_support: &self.inv_support,
-            source: &source,
+            resolve: &resolve,
         };
-        let (active, is_active) = (&self.active, &self.is_active);
+        let active = &self.active;
         let (current, wanted, wake) = (&self.current, &mut self.wanted, &self.wake);
         self.pool
-            .install(|| limiter::limit(&nb, active, is_active, current, wanted, wake));
+            .install(|| limiter::limit(&nb, active, current, wanted, wake));
+        self.cap.clear();
+        self.cap.extend(
+            self.wake
+                .iter()
+                .map(|w| f64::from_bits(w.load(Ordering::Relaxed))),
+        );
+        self.ghosts.min_into_owners(&mut self.cap, n);
+        for i in 0..n {
+            if !limiter::needs_waking(self.cap[i], self.is_active[i], self.current[i]) {
+                self.cap[i] = f64::INFINITY;
+            }
+        }
     }
 
     /// One cycle of length `cycle` through every occupied time bin.
@@ -114,6 +128,8 @@ impl<const D: usize> Simulation<D> {
                 .copied()
                 .min()
                 .unwrap_or(CYCLE_TICKS);
+            // every rank stops at the same boundary (a rank may have no one active)
+            let next = self.comm.min_u64(next);
             self.drift_and_predict(now, next, tick);
             now = next;
             self.check_energies("drift")?;
@@ -137,7 +153,8 @@ impl<const D: usize> Simulation<D> {
                 self.timings.integration += clock.elapsed().as_secs_f64();
                 break;
             }
-            self.open_active(now, tick)?;
+            let opened = self.open_active(now, tick);
+            self.collective(opened)?;
             self.timings.integration += clock.elapsed().as_secs_f64();
         }
         self.time += cycle;
@@ -206,7 +223,7 @@ impl<const D: usize> Simulation<D> {
             let i = i as usize;
             let mut want = self.wanted[k];
             if limiter {
-                want = want.min(f64::from_bits(self.wake[i].load(Ordering::Relaxed)));
+                want = want.min(self.cap[i]);
             }
             if !(want.is_finite() && want > 0.0) || want < 0.5 * tick {
                 return Err(Error::nonphysical(format!(
@@ -225,11 +242,11 @@ impl<const D: usize> Simulation<D> {
                 if self.is_active[i] {
                     continue;
                 }
-                let cap = f64::from_bits(self.wake[i].load(Ordering::Relaxed));
+                let cap = self.cap[i];
                 if !cap.is_finite() {
                     continue;
                 }
-                let end = woken_end(now, (cap / tick).min(CYCLE_TICKS as f64) as u64);
+                let end = woken_end(now, ticks_of(cap, tick).min(CYCLE_TICKS as f64) as u64);
                 if end < p.step_end[i] {
                     // the opening kick assumed the old step: shorten it to the new one
                     let shift = -0.5 * (p.step_end[i] - end) as f64 * tick;
