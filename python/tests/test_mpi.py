@@ -143,3 +143,38 @@ def test_vesph_run_under_mpirun_writes_one_snapshot_set(tmp_path):
     with h5py.File(out / "snapshot_0002.hdf5") as f:
         ids = f["PartType0/ParticleIDs"][()]
         assert len(ids) == f["Header"].attrs["NumPart_Total"][0] and np.all(np.diff(ids.astype(np.int64)) > 0)
+
+
+def test_distributed_snapshots_read_as_the_gathered_file(tmp_path):
+    """output.distributed: a file per rank and a master file of virtual datasets, which h5py,
+    vesph and swiftsimio read as one file equal, particle for particle, to the gathered one."""
+    import h5py
+    import swiftsimio
+
+    from vesph.snapshot import rank_file, read_snapshot
+
+    def run(out, distributed):
+        cmd = ["mpirun", "-n", "2", "--bind-to", "none", sys.executable, "-m", "vesph.cli", "run", "kh",
+               "--set", "problem.resolution=16", "--set", "time.end=0.05", "--set", "output.snapshots=1",
+               "--set", f"output.distributed={str(distributed).lower()}", "--out", str(out), "--quiet"]
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
+        assert r.returncode == 0, r.stderr[-3000:]
+
+    run(tmp_path / "one", False)
+    run(tmp_path / "dist", True)
+    master = tmp_path / "dist" / "snapshot_0001.hdf5"
+    counts = []
+    for r in range(2):
+        with h5py.File(rank_file(master, r)) as f:
+            counts.append(int(f["Header"].attrs["NumPart_ThisFile"][0]))
+            assert f["Header"].attrs["NumFilesPerSnapshot"][0] == 2
+    with h5py.File(master) as f:
+        assert f["PartType0/Coordinates"].is_virtual
+        assert f["Header"].attrs["NumPart_Total"][0] == sum(counts) and min(counts) > 0
+    a, b = read_snapshot(tmp_path / "one" / "snapshot_0001.hdf5"), read_snapshot(master)
+    assert len(a["ids"]) == sum(counts)
+    oa, ob = np.argsort(a["ids"]), np.argsort(b["ids"])
+    for k in ("positions", "velocities", "densities", "internal_energies", "ids"):
+        assert np.array_equal(a[k][oa], b[k][ob]), k
+    gas = swiftsimio.load(str(master)).gas
+    assert np.array_equal(np.sort(np.asarray(gas.particle_ids)), np.sort(a["ids"]))

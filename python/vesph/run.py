@@ -18,7 +18,7 @@ from . import problems
 from .analysis import profile_l1, tube_fields
 from .params import Params
 from .problems.base import Problem
-from .snapshot import read_snapshot, snapshot_path, write_snapshot
+from .snapshot import rank_file, read_snapshot, snapshot_path, write_master_snapshot, write_snapshot
 
 
 def _engine_module():
@@ -99,16 +99,28 @@ def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: 
     """Writes the engine's state as a snapshot, with the solver diagnostics of its last step in the
     header; `flat` is the parameters to record (Params.as_flat_dict with the kernel resolved)."""
     rep = engine.solver_report()
+    ranks = getattr(engine, "ranks", 1)
+    common = dict(time=engine.time, dim=problem.dim, box_lo=problem.box_lo,
+                  box_hi=problem.box_hi, periodic=problem.periodic, scheme=engine.scheme, kernel=engine.kernel,
+                  gamma=params["hydro.gamma"], params=flat,
+                  extra_header={"Step": engine.steps, "SolverIterations": rep["solver_iterations"],
+                                "SolverResidual": rep["solver_residual"], "HIterations": rep["h_iterations"]})
+    if ranks > 1 and params["output.distributed"]:
+        # each rank writes its own particles; rank 0 then writes the master file over them
+        from ._engine import Engine as LocalEngine
+
+        local = dict(LocalEngine.arrays(engine))
+        counts = engine.gather_words(np.array([float(len(local["ids"]))])).astype(np.int64)
+        write_snapshot(rank_file(path, engine.rank), local, total=int(counts.sum()), files=ranks, **common)
+        engine.gather_words(np.zeros(1))  # every rank file is complete before the master names it
+        if engine.rank == 0:
+            write_master_snapshot(path, counts)
+        engine.gather_words(np.zeros(1))
+        return Path(path)
     arrays = engine.arrays()  # every rank takes part in gathering; rank 0 writes
     if getattr(engine, "rank", 0) != 0:
         return Path(path)
-    return write_snapshot(
-        path, arrays, time=engine.time, dim=problem.dim, box_lo=problem.box_lo,
-        box_hi=problem.box_hi, periodic=problem.periodic, scheme=engine.scheme, kernel=engine.kernel,
-        gamma=params["hydro.gamma"], params=flat,
-        extra_header={"Step": engine.steps, "SolverIterations": rep["solver_iterations"],
-                      "SolverResidual": rep["solver_residual"], "HIterations": rep["h_iterations"]},
-    )
+    return write_snapshot(path, arrays, **common)
 
 
 def problem_from_snapshot(path, params: Params) -> Problem:

@@ -7,6 +7,13 @@ SmoothingLengths, InternalEnergies, Densities, Pressures, ParticleIDs and
 Volumes. Each file is written to a temporary name, fsynced and renamed, so
 a file named ``snapshot_NNNN.hdf5`` is always complete.
 
+Under MPI with ``output.distributed``, every rank writes its own particles to
+``snapshot_NNNN.R.hdf5`` (the Header's NumPart_ThisFile is the rank's count,
+NumPart_Total the run's) and rank 0 then writes ``snapshot_NNNN.hdf5``, a
+master file whose PartType0 datasets are HDF5 virtual datasets over the rank
+files, in rank order (as SWIFT's distributed snapshots): h5py, swiftsimio and
+yt read it as one file. The rank files must stay beside it.
+
 Compatibility with SWIFT's readers (docs/reading-output.md):
 
 - **swiftsimio** needs every ``/Units`` value and the Header's ``Time``,
@@ -95,6 +102,12 @@ def snapshot_path(directory, index: int) -> Path:
     return Path(directory) / f"snapshot_{index:04d}.hdf5"
 
 
+def rank_file(path, rank: int) -> Path:
+    """The file of one rank's particles behind the master file `path` of a distributed snapshot."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.{rank}{path.suffix}")
+
+
 def _pad3(a: np.ndarray) -> np.ndarray:
     out = np.zeros((a.shape[0], 3))
     out[:, : a.shape[1]] = a
@@ -174,10 +187,12 @@ def _run_name(params: dict) -> str:
 
 def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi, periodic,
                    scheme: str, kernel: str, gamma: float, params: Optional[dict] = None,
-                   extra_header: Optional[dict] = None) -> Path:
+                   extra_header: Optional[dict] = None, total: Optional[int] = None, files: int = 1) -> Path:
     """Writes one snapshot atomically; `arrays` is the engine's `arrays()` dict.
 
     Positions are stored shifted by -box_lo into [0, BoxSize) (see the module docstring).
+    `total` and `files`: the run's particle count and the files of the snapshot, for
+    one rank's file of a distributed snapshot (default: this file is the whole).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -200,11 +215,10 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
         h.attrs["BoxLow"] = offset
         h.attrs["CoordinateOffset"] = offset
         h.attrs["Periodic"] = np.pad(periodic.astype(np.int32), (0, 3 - dim))
-        counts = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
-        h.attrs["NumPart_Total"] = counts
-        h.attrs["NumPart_ThisFile"] = counts
+        h.attrs["NumPart_Total"] = np.array([n if total is None else total, 0, 0, 0, 0, 0], dtype=np.uint64)
+        h.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
         h.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint32)
-        h.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
+        h.attrs["NumFilesPerSnapshot"] = np.array([files], dtype=np.int32)
         h.attrs["MassTable"] = np.zeros(6)
         h.attrs["Flag_Entropy_ICs"] = np.zeros(6, dtype=np.uint32)
         h.attrs["Redshift"] = np.array([0.0])
@@ -255,6 +269,44 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
             exps, desc = units[name]
             for k, v in _unit_attributes(exps, unit_values, desc).items():
                 ds.attrs[k] = v
+        f.flush()
+        os.fsync(f.id.get_vfd_handle())
+    os.replace(tmp, path)
+    return path
+
+
+def write_master_snapshot(path, counts) -> Path:
+    """Writes the master file `path` of a distributed snapshot over the rank files
+    ``rank_file(path, r)`` already written, with `counts[r]` particles each: every group
+    and attribute of rank 0's file, and each PartType0 dataset as a virtual dataset
+    concatenating the ranks' datasets in rank order. Atomic, like `write_snapshot`."""
+    path = Path(path)
+    tmp = path.with_name("." + path.name + ".tmp")
+    total = int(sum(counts))
+    with h5py.File(rank_file(path, 0), "r") as first, h5py.File(tmp, "w") as f:
+        for name in first:
+            if name != "PartType0":
+                first.copy(first[name], f, name=name)
+        for k, v in first.attrs.items():
+            f.attrs[k] = v
+        h = f["Header"]
+        h.attrs["NumPart_ThisFile"] = np.array([total, 0, 0, 0, 0, 0], dtype=np.uint64)
+        h.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
+        h.attrs["Virtual"] = np.array([1], dtype=np.int32)
+        g = f.create_group("PartType0")
+        for name, ds in first["PartType0"].items():
+            layout = h5py.VirtualLayout(shape=(total,) + ds.shape[1:], dtype=ds.dtype)
+            at = 0
+            for r, n in enumerate(counts):
+                if n:
+                    # a name relative to the master file: the set can be moved as a whole
+                    src = h5py.VirtualSource(rank_file(path, r).name, f"PartType0/{name}",
+                                             shape=(int(n),) + ds.shape[1:])
+                    layout[at:at + int(n)] = src
+                at += int(n)
+            v = g.create_virtual_dataset(name, layout)
+            for k, a in ds.attrs.items():
+                v.attrs[k] = a
         f.flush()
         os.fsync(f.id.get_vfd_handle())
     os.replace(tmp, path)
