@@ -228,11 +228,11 @@ class Progress:
         wall = max(now - self.start, 1e-9)
         rate = (engine.steps - self.steps0) / wall
         done = (engine.time - self.t0) / max(self.t_end - self.t0, 1e-300)
-        left = wall * (1 - done) / done if done > 0 else float("nan")
+        left = f"{wall * (1 - done) / done:.0f} s" if done > 0 else "?"  # no rate yet at the first line
         width = 24
         bar = "#" * int(width * min(done, 1.0))
         line = (f"[{bar:<{width}}] t = {engine.time:.4g}/{self.t_end:g}  step {engine.steps}  "
-                f"dt = {engine.next_dt:.2e}  {rate:.1f} steps/s  left {left:.0f} s")
+                f"dt = {engine.next_dt:.2e}  {rate:.1f} steps/s  left {left}")
         print(("\r" + line) if self.tty else line, end="" if self.tty and not final else "\n",
               file=sys.stderr, flush=True)
 

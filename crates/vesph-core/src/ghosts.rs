@@ -129,7 +129,9 @@ impl<const D: usize> GhostLayer<D> {
         if !sim_box.periodic.iter().any(|&p| p) && size == 1 {
             return;
         }
-        let widen: Vector<D> = std::array::from_fn(|k| margin + depth[k]);
+        // other ranks' copies reach deeper (module notes); there are none on one rank
+        let widen: Vector<D> =
+            std::array::from_fn(|k| margin + if size > 1 { depth[k] } else { 0.0 });
         // every rank's bounding box, widened by the margin
         let mut boxes: Vec<(Vector<D>, Vector<D>)> = Vec::new();
         if size > 1 {

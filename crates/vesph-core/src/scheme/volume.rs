@@ -321,14 +321,14 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
             // a cell is swept whole: its particles need all their neighbours here
             let complete = pass.ghosts.complete_within();
             self.depth = [0.0; 3];
-            for (k, &c) in complete.iter().enumerate() {
+            for k in 0..D {
                 self.depth[k] = 1.1 * self.colours.size(k);
-                if self.colours.size(k) > c {
-                    return Err(Error {
-                        kind: ErrorKind::GhostsTooShallow,
-                        message: format!("{}", self.depth[k]),
-                    });
-                }
+            }
+            if (0..D).any(|k| self.colours.size(k) > complete[k]) {
+                return Err(Error {
+                    kind: ErrorKind::GhostsTooShallow,
+                    message: format!("{:?}", &self.depth[..D]),
+                });
             }
             self.rows.build(pass, max_support, self.colours.shared());
         } else {
