@@ -187,6 +187,42 @@ mod tests {
     use super::*;
 
     #[test]
+    fn other_ranks_particles_join_only_cells_with_an_owned_one_in_id_order() {
+        // a row of 8 particles on [0, 1) (periodic), cells of 0.25: this "rank"
+        // owns entries 0..3 (x < 0.375); entries 3..8 are other ranks' particles
+        let b = SimBox::new([0.0], [1.0], [true]);
+        let pts: Vec<[f64; 1]> = (0..8).map(|i| [(i as f64 + 0.5) / 8.0]).collect();
+        let ids: Vec<u64> = vec![70, 10, 50, 40, 20, 60, 30, 0];
+        let mut cc = ColourCells::default();
+        cc.build(
+            &pts,
+            &ids,
+            3,
+            &[3, 4, 5, 6, 7],
+            &b,
+            0.25,
+            &crate::comm::Serial,
+        );
+        assert_eq!(cc.size(0), 0.25);
+        // cells 0 (entries 0, 1) and 1 (entries 2, 3) hold owned particles; entry 3 is shared
+        assert_eq!(cc.shared(), &[3]);
+        let mut swept: Vec<Vec<u64>> = Vec::new();
+        for colour in 0..2 {
+            for &c in cc.cells_of(colour) {
+                swept.push(
+                    cc.members(c as usize)
+                        .iter()
+                        .map(|&r| ids[cc.entry(r as usize)])
+                        .collect(),
+                );
+            }
+        }
+        swept.sort();
+        // each cell in ID order; cells 2 and 3 (other ranks' only) are not swept here
+        assert_eq!(swept, vec![vec![10, 70], vec![40, 50]]);
+    }
+
+    #[test]
     fn close_particles_share_a_cell_or_differ_in_colour_across_periodic_seams() {
         let b = SimBox::new([0.0, 0.0], [1.0, 0.7], [true, true]);
         let mut pts = Vec::new();
