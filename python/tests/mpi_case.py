@@ -4,7 +4,8 @@ plainly, for the serial reference): PROBLEM DIM RESOLUTION SCHEME[:SOLVER] STEPS
 Takes STEPS global steps and writes the particle arrays, sorted by ID, and the
 time to OUT (.npz) from rank 0. With INDIVIDUAL_STEPS set, the steps are
 individual (each engine step is a cycle through the time bins). With CHECKPOINT_AT, the run stops there,
-writes a checkpoint, and a new engine resumed from it takes the rest.
+writes a checkpoint (with DISTRIBUTED_CHECKPOINT, a file per rank and a
+master file), and a new engine resumed from it takes the rest.
 """
 
 import os
@@ -50,7 +51,8 @@ def main(problem, dim, resolution, scheme, steps, out):
             # every rank writes into the directory rank 0 names (rank 0 writes the file)
             out_dir = os.environ["CHECKPOINT_DIR"]
             write_checkpoint(out_dir, engine, params_yaml=sim.params.to_yaml(), next_snapshot=1,
-                             e0=engine.totals()["energy"], problem=sim.problem)
+                             e0=engine.totals()["energy"], problem=sim.problem,
+                             distributed=bool(os.environ.get("DISTRIBUTED_CHECKPOINT")))
             engine.gather_words(np.zeros(1))  # every rank waits for the file
             engine = resume_state(out_dir)[2]
         engine.step()

@@ -109,12 +109,23 @@ def test_individual_steps_under_mpi_match_the_serial_run(scheme, case, ranks, tm
     assert worst_difference(ref, got) < 1e-10
 
 
-@pytest.mark.parametrize("extra", [{}, INDIVIDUAL], ids=["global-steps", "individual-steps"])
+@pytest.mark.parametrize("extra", [{}, INDIVIDUAL, {"DISTRIBUTED_CHECKPOINT": "1"}],
+                         ids=["global-steps", "individual-steps", "distributed-checkpoint"])
 def test_restart_under_mpi_continues_the_run(extra, tmp_path):
     ref = launch(2, "sod-3d", "disph", tmp_path / "straight.npz", extra)
     got = launch(2, "sod-3d", "disph", tmp_path / "resumed.npz",
                  {"CHECKPOINT_AT": "20", "CHECKPOINT_DIR": str(tmp_path / "ck"), **extra})
     assert worst_difference(ref, got) < 1e-10
+    if extra.get("DISTRIBUTED_CHECKPOINT"):
+        from vesph.checkpoint import latest_checkpoint, read_checkpoint
+
+        master = latest_checkpoint(tmp_path / "ck")
+        assert sorted(p.name for p in master.parent.iterdir()) == [
+            master.name.replace(".hdf5", f".{r}.hdf5") for r in range(2)] + [master.name]
+        assert len(read_checkpoint(master)["state"]["id"]) == len(ref["ids"])
+        master.with_name(master.name.replace(".hdf5", ".1.hdf5")).unlink()
+        with pytest.raises(ValueError, match="rank file .*missing"):
+            read_checkpoint(master)
 
 
 def test_strong_scaling_bench_runs_one_box_on_one_and_two_ranks():
@@ -178,3 +189,6 @@ def test_distributed_snapshots_read_as_the_gathered_file(tmp_path):
         assert np.array_equal(a[k][oa], b[k][ob]), k
     gas = swiftsimio.load(str(master)).gas
     assert np.array_equal(np.sort(np.asarray(gas.particle_ids)), np.sort(a["ids"]))
+    rank_file(master, 1).unlink()  # HDF5 would read zeros for it: vesph refuses
+    with pytest.raises(ValueError, match="rank file .*missing"):
+        read_snapshot(master)

@@ -4,32 +4,31 @@ A checkpoint holds every owned particle array of the engine in its own order
 (`Engine.state()`), the clock and the scheme's state, the parameters, and
 where the run's output stands. Each is written to a temporary file, fsynced
 and renamed, so a file named ``checkpoint_*.hdf5`` is always complete; the
-newest two are kept.
+newest two are kept. Under MPI with ``output.distributed`` a checkpoint is a
+file per rank and a master file over them, read back as one.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from .distributed import check_sources, rank_file, write_master
+
 SCALARS = ("time", "steps", "dt_next")
+_MASTER = re.compile(r"checkpoint_\d+\.hdf5")
 
 
 def checkpoint_dir(out) -> Path:
     return Path(out) / "checkpoints"
 
 
-def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: float, problem) -> Path:
-    """Writes OUT/checkpoints/checkpoint_STEPS.hdf5 atomically; returns its path."""
-    d = checkpoint_dir(out)
-    state = engine.state()  # gathered over the ranks; rank 0 writes
-    path = d / f"checkpoint_{state['steps']:010d}.hdf5"
-    if getattr(engine, "rank", 0) != 0:
-        return path
-    d.mkdir(parents=True, exist_ok=True)
+def _write_file(path: Path, state: dict, run: dict) -> None:
+    """One checkpoint file, atomically: /State (arrays and scalars) and /Run."""
     tmp = path.with_name("." + path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         g = f.create_group("State")
@@ -41,25 +40,67 @@ def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: f
             else:
                 g.create_dataset(k, data=np.asarray(v))
         r = f.create_group("Run")
-        r.attrs["params_yaml"] = params_yaml
-        r.attrs["next_snapshot"] = int(next_snapshot)
-        r.attrs["e0"] = float(e0)
-        r.attrs["dim"] = int(problem.dim)
-        r.attrs["box_lo"] = np.asarray(problem.box_lo, dtype=float)
-        r.attrs["box_hi"] = np.asarray(problem.box_hi, dtype=float)
-        r.attrs["periodic"] = np.asarray(problem.periodic, dtype=bool)
-        r.attrs["problem"] = problem.name
+        for k, v in run.items():
+            r.attrs[k] = v
         f.flush()
         os.fsync(f.id.get_vfd_handle())
     os.replace(tmp, path)
-    for old in sorted(d.glob("checkpoint_*.hdf5"))[:-2]:
+
+
+def _masters(d: Path) -> list:
+    """The checkpoints (masters, not the rank files of distributed ones) in `d`, oldest first."""
+    return sorted(p for p in d.glob("checkpoint_*.hdf5") if _MASTER.fullmatch(p.name))
+
+
+def _prune(d: Path) -> None:
+    """Keeps the newest two checkpoints (with their rank files)."""
+    for old in _masters(d)[:-2]:
+        for part in d.glob(old.stem + ".*.hdf5"):
+            part.unlink()
         old.unlink()
+
+
+def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: float, problem,
+                     distributed: bool = False) -> Path:
+    """Writes OUT/checkpoints/checkpoint_STEPS.hdf5 atomically; returns its path.
+
+    Under MPI the state is gathered and rank 0 writes the file; with `distributed`
+    every rank writes its own particles to checkpoint_STEPS.R.hdf5 and rank 0 then a
+    master file of virtual datasets over them (:mod:`vesph.distributed`), which reads
+    back as the gathered file would.
+    """
+    d = checkpoint_dir(out)
+    run = {"params_yaml": params_yaml, "next_snapshot": int(next_snapshot), "e0": float(e0),
+           "dim": int(problem.dim), "box_lo": np.asarray(problem.box_lo, dtype=float),
+           "box_hi": np.asarray(problem.box_hi, dtype=float),
+           "periodic": np.asarray(problem.periodic, dtype=bool), "problem": problem.name}
+    if getattr(engine, "ranks", 1) > 1 and distributed:
+        from ._engine import Engine as LocalEngine
+
+        state = dict(LocalEngine.state(engine))
+        path = d / f"checkpoint_{state['steps']:010d}.hdf5"
+        counts = engine.gather_words(np.array([float(len(state["id"]))])).astype(np.int64)
+        d.mkdir(parents=True, exist_ok=True)
+        _write_file(rank_file(path, engine.rank), state, run)
+        engine.gather_words(np.zeros(1))  # every rank file is complete before the master names it
+        if engine.rank == 0:
+            write_master(path, counts, "State")
+            _prune(d)
+        engine.gather_words(np.zeros(1))
+        return path
+    state = engine.state()  # gathered over the ranks; rank 0 writes
+    path = d / f"checkpoint_{state['steps']:010d}.hdf5"
+    if getattr(engine, "rank", 0) != 0:
+        return path
+    d.mkdir(parents=True, exist_ok=True)
+    _write_file(path, state, run)
+    _prune(d)
     return path
 
 
 def latest_checkpoint(out) -> Path:
     """The newest complete checkpoint under OUT/checkpoints."""
-    found = sorted(checkpoint_dir(out).glob("checkpoint_*.hdf5"))
+    found = _masters(checkpoint_dir(out))
     if not found:
         raise ValueError(f"--resume {out}: no checkpoint in {checkpoint_dir(out)}")
     return found[-1]
@@ -70,6 +111,7 @@ def read_checkpoint(path) -> dict:
     'periodic', 'problem'}."""
     try:
         with h5py.File(path, "r") as f:
+            check_sources(f, "State")
             g = f["State"]
             state = {k: g[k][()] for k in g}
             for k in SCALARS:

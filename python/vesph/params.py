@@ -99,8 +99,8 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
         "plot": Key("bool", True, "write plots of the snapshots"),
         "distributed": Key("bool", False, "under MPI, every rank writes its own particles to "
                            "snapshot_NNNN.R.hdf5 and snapshot_NNNN.hdf5 is a master file of virtual datasets "
-                           "over them (SWIFT's distributed snapshots); false gathers every particle to rank 0, "
-                           "which writes one file sorted by ID"),
+                           "over them (SWIFT's distributed snapshots), and likewise for checkpoints; false "
+                           "gathers every particle to rank 0, which writes one file sorted by ID"),
         "checkpoint_every": Key("int", 0, "write a checkpoint every N steps into OUT/checkpoints; 0 = never",
                                 check=_bound(0, lo_closed=True)),
         "checkpoint_minutes": Key("float", 0.0, "write a checkpoint every M minutes of wall-clock time; 0 = never",

@@ -334,7 +334,8 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                         caught.append("SIGTERM")
                 if caught or due:
                     path = write_checkpoint(out, engine, params_yaml=params_yaml,
-                                            next_snapshot=k + 1 if reached else k, e0=e0, problem=problem)
+                                            next_snapshot=k + 1 if reached else k, e0=e0, problem=problem,
+                                            distributed=params["output.distributed"])
                     last_checkpoint = wallclock.perf_counter()
                     if caught:
                         raise RunInterrupted(caught[0], path, engine.time, out)

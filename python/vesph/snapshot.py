@@ -54,6 +54,7 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .distributed import check_sources, rank_file, write_master  # noqa: F401 (rank_file: part of the API)
 
 #: the Header's "Snapshot date": fixed, so that restarts reproduce snapshots bit for bit
 SNAPSHOT_DATE = "00:00:00 1970-01-01 UTC"
@@ -102,10 +103,6 @@ def snapshot_path(directory, index: int) -> Path:
     return Path(directory) / f"snapshot_{index:04d}.hdf5"
 
 
-def rank_file(path, rank: int) -> Path:
-    """The file of one rank's particles behind the master file `path` of a distributed snapshot."""
-    path = Path(path)
-    return path.with_name(f"{path.stem}.{rank}{path.suffix}")
 
 
 def _pad3(a: np.ndarray) -> np.ndarray:
@@ -277,40 +274,15 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
 
 def write_master_snapshot(path, counts) -> Path:
     """Writes the master file `path` of a distributed snapshot over the rank files
-    ``rank_file(path, r)`` already written, with `counts[r]` particles each: every group
-    and attribute of rank 0's file, and each PartType0 dataset as a virtual dataset
-    concatenating the ranks' datasets in rank order. Atomic, like `write_snapshot`."""
-    path = Path(path)
-    tmp = path.with_name("." + path.name + ".tmp")
-    total = int(sum(counts))
-    with h5py.File(rank_file(path, 0), "r") as first, h5py.File(tmp, "w") as f:
-        for name in first:
-            if name != "PartType0":
-                first.copy(first[name], f, name=name)
-        for k, v in first.attrs.items():
-            f.attrs[k] = v
+    ``rank_file(path, r)`` already written, with `counts[r]` particles each
+    (:mod:`vesph.distributed`); its Header counts every particle, in one file."""
+    def header(f):
         h = f["Header"]
-        h.attrs["NumPart_ThisFile"] = np.array([total, 0, 0, 0, 0, 0], dtype=np.uint64)
+        h.attrs["NumPart_ThisFile"] = np.array([int(sum(counts)), 0, 0, 0, 0, 0], dtype=np.uint64)
         h.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
         h.attrs["Virtual"] = np.array([1], dtype=np.int32)
-        g = f.create_group("PartType0")
-        for name, ds in first["PartType0"].items():
-            layout = h5py.VirtualLayout(shape=(total,) + ds.shape[1:], dtype=ds.dtype)
-            at = 0
-            for r, n in enumerate(counts):
-                if n:
-                    # a name relative to the master file: the set can be moved as a whole
-                    src = h5py.VirtualSource(rank_file(path, r).name, f"PartType0/{name}",
-                                             shape=(int(n),) + ds.shape[1:])
-                    layout[at:at + int(n)] = src
-                at += int(n)
-            v = g.create_virtual_dataset(name, layout)
-            for k, a in ds.attrs.items():
-                v.attrs[k] = a
-        f.flush()
-        os.fsync(f.id.get_vfd_handle())
-    os.replace(tmp, path)
-    return path
+
+    return write_master(path, counts, "PartType0", header)
 
 
 def _shift_into_box(pos: np.ndarray, lo: np.ndarray, hi: np.ndarray, periodic: np.ndarray) -> np.ndarray:
@@ -389,6 +361,7 @@ def _read(f: h5py.File) -> dict:
         raise ValueError("no /Header group")
     if not isinstance(f.get("PartType0"), h5py.Group):
         raise ValueError("no /PartType0 group (gas particles)")
+    check_sources(f, "PartType0")
     h = f["Header"].attrs
     dim = _scalar(h["Dimension"], "Header/Dimension", int) if "Dimension" in h else 3
     if dim not in (1, 2, 3):
