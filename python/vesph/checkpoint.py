@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .distributed import check_sources, rank_file, write_master
+from .distributed import check_sources, write_set
 
 SCALARS = ("time", "steps", "dt_next")
 _MASTER = re.compile(r"checkpoint_\d+\.hdf5")
@@ -79,14 +79,10 @@ def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: f
 
         state = dict(LocalEngine.state(engine))
         path = d / f"checkpoint_{state['steps']:010d}.hdf5"
-        counts = engine.gather_words(np.array([float(len(state["id"]))])).astype(np.int64)
         d.mkdir(parents=True, exist_ok=True)
-        _write_file(rank_file(path, engine.rank), state, run)
-        engine.gather_words(np.zeros(1))  # every rank file is complete before the master names it
+        write_set(engine, path, len(state["id"]), lambda part: _write_file(part, state, run), "State")
         if engine.rank == 0:
-            write_master(path, counts, "State")
             _prune(d)
-        engine.gather_words(np.zeros(1))
         return path
     state = engine.state()  # gathered over the ranks; rank 0 writes
     path = d / f"checkpoint_{state['steps']:010d}.hdf5"

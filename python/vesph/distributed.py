@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence
 
 import h5py
+import numpy as np
 
 
 def rank_file(path, rank: int) -> Path:
@@ -61,6 +62,20 @@ def write_master(path, counts: Sequence[int], group: str,
         os.fsync(f.id.get_vfd_handle())
     os.replace(tmp, path)
     return path
+
+
+def write_set(engine, path, count: int, write_part: Callable[[Path], object], group: str,
+              adjust: Optional[Callable[[h5py.File], None]] = None) -> Path:
+    """Collective: every rank writes its part with `write_part(rank_file(path, rank))`
+    (`count` particles), then rank 0 the master `path` over them (:func:`write_master`).
+    The master exists only once every part is complete, and every rank returns after it."""
+    counts = engine.gather_words(np.array([float(count)])).astype(np.int64)
+    write_part(rank_file(path, engine.rank))
+    engine.gather_words(np.zeros(1))  # every part is complete before the master names it
+    if engine.rank == 0:
+        write_master(path, counts, group, adjust)
+    engine.gather_words(np.zeros(1))
+    return Path(path)
 
 
 def check_sources(f: h5py.File, group: str) -> None:

@@ -18,7 +18,7 @@ from . import problems
 from .analysis import profile_l1, tube_fields
 from .params import Params
 from .problems.base import Problem
-from .snapshot import rank_file, read_snapshot, snapshot_path, write_master_snapshot, write_snapshot
+from .snapshot import read_snapshot, snapshot_path, write_distributed_snapshot, write_snapshot
 
 
 def _engine_module():
@@ -109,14 +109,7 @@ def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: 
         # each rank writes its own particles; rank 0 then writes the master file over them
         from ._engine import Engine as LocalEngine
 
-        local = dict(LocalEngine.arrays(engine))
-        counts = engine.gather_words(np.array([float(len(local["ids"]))])).astype(np.int64)
-        write_snapshot(rank_file(path, engine.rank), local, total=int(counts.sum()), files=ranks, **common)
-        engine.gather_words(np.zeros(1))  # every rank file is complete before the master names it
-        if engine.rank == 0:
-            write_master_snapshot(path, counts)
-        engine.gather_words(np.zeros(1))
-        return Path(path)
+        return write_distributed_snapshot(path, engine, dict(LocalEngine.arrays(engine)), **common)
     arrays = engine.arrays()  # every rank takes part in gathering; rank 0 writes
     if getattr(engine, "rank", 0) != 0:
         return Path(path)

@@ -54,7 +54,7 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .distributed import check_sources, rank_file, write_master  # noqa: F401 (rank_file: part of the API)
+from .distributed import check_sources, rank_file, write_set  # noqa: F401 (rank_file: part of the API)
 
 #: the Header's "Snapshot date": fixed, so that restarts reproduce snapshots bit for bit
 SNAPSHOT_DATE = "00:00:00 1970-01-01 UTC"
@@ -272,17 +272,22 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
     return path
 
 
-def write_master_snapshot(path, counts) -> Path:
-    """Writes the master file `path` of a distributed snapshot over the rank files
-    ``rank_file(path, r)`` already written, with `counts[r]` particles each
-    (:mod:`vesph.distributed`); its Header counts every particle, in one file."""
+def write_distributed_snapshot(path, engine, local: dict, **kw) -> Path:
+    """Collective: this rank's particles `local` (its `arrays()`, not gathered) into
+    ``rank_file(path, rank)``, then rank 0 the master file `path` over every rank's
+    (:mod:`vesph.distributed`), whose Header counts every particle, in one file.
+    `kw` are `write_snapshot`'s keywords."""
+    ranks = engine.ranks
+    total = int(engine.gather_words(np.array([float(len(local["ids"]))])).sum())
+
     def header(f):
         h = f["Header"]
-        h.attrs["NumPart_ThisFile"] = np.array([int(sum(counts)), 0, 0, 0, 0, 0], dtype=np.uint64)
+        h.attrs["NumPart_ThisFile"] = np.array([total, 0, 0, 0, 0, 0], dtype=np.uint64)
         h.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
         h.attrs["Virtual"] = np.array([1], dtype=np.int32)
 
-    return write_master(path, counts, "PartType0", header)
+    return write_set(engine, path, len(local["ids"]),
+                     lambda part: write_snapshot(part, local, total=total, files=ranks, **kw), "PartType0", header)
 
 
 def _shift_into_box(pos: np.ndarray, lo: np.ndarray, hi: np.ndarray, periodic: np.ndarray) -> np.ndarray:
