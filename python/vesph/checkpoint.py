@@ -80,7 +80,7 @@ def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: f
         state = dict(LocalEngine.state(engine))
         path = d / f"checkpoint_{state['steps']:010d}.hdf5"
         d.mkdir(parents=True, exist_ok=True)
-        write_set(engine, path, len(state["id"]), lambda part: _write_file(part, state, run), "State")
+        write_set(engine, path, len(state["id"]), lambda part, _total: _write_file(part, state, run), "State")
         if engine.rank == 0:
             _prune(d)
         return path

@@ -27,10 +27,10 @@ def rank_file(path, rank: int) -> Path:
 
 
 def write_master(path, counts: Sequence[int], group: str,
-                 adjust: Optional[Callable[[h5py.File], None]] = None) -> Path:
+                 adjust: Optional[Callable[[h5py.File, int], None]] = None) -> Path:
     """Writes the master file `path` over the rank files ``rank_file(path, r)``
     already written, with `counts[r]` particles each: every group and attribute of
-    rank 0's file, `group`'s datasets virtual over all ranks, then `adjust(file)`.
+    rank 0's file, `group`'s datasets virtual over all ranks, then `adjust(file, total)`.
     Atomic: written to a temporary name, fsynced and renamed."""
     path = Path(path)
     tmp = path.with_name("." + path.name + ".tmp")
@@ -57,20 +57,21 @@ def write_master(path, counts: Sequence[int], group: str,
             for k, a in ds.attrs.items():
                 v.attrs[k] = a
         if adjust is not None:
-            adjust(f)
+            adjust(f, total)
         f.flush()
         os.fsync(f.id.get_vfd_handle())
     os.replace(tmp, path)
     return path
 
 
-def write_set(engine, path, count: int, write_part: Callable[[Path], object], group: str,
-              adjust: Optional[Callable[[h5py.File], None]] = None) -> Path:
-    """Collective: every rank writes its part with `write_part(rank_file(path, rank))`
-    (`count` particles), then rank 0 the master `path` over them (:func:`write_master`).
-    The master exists only once every part is complete, and every rank returns after it."""
+def write_set(engine, path, count: int, write_part: Callable[[Path, int], object], group: str,
+              adjust: Optional[Callable[[h5py.File, int], None]] = None) -> Path:
+    """Collective: every rank writes its part, `count` particles, with
+    `write_part(rank_file(path, rank), total)` (`total` over all ranks), then rank 0
+    the master `path` over them (:func:`write_master`). The master exists only once
+    every part is complete, and every rank returns after it."""
     counts = engine.gather_words(np.array([float(count)])).astype(np.int64)
-    write_part(rank_file(path, engine.rank))
+    write_part(rank_file(path, engine.rank), int(counts.sum()))
     engine.gather_words(np.zeros(1))  # every part is complete before the master names it
     if engine.rank == 0:
         write_master(path, counts, group, adjust)

@@ -278,16 +278,16 @@ def write_distributed_snapshot(path, engine, local: dict, **kw) -> Path:
     (:mod:`vesph.distributed`), whose Header counts every particle, in one file.
     `kw` are `write_snapshot`'s keywords."""
     ranks = engine.ranks
-    total = int(engine.gather_words(np.array([float(len(local["ids"]))])).sum())
 
-    def header(f):
+    def header(f, total):
         h = f["Header"]
         h.attrs["NumPart_ThisFile"] = np.array([total, 0, 0, 0, 0, 0], dtype=np.uint64)
         h.attrs["NumFilesPerSnapshot"] = np.array([1], dtype=np.int32)
         h.attrs["Virtual"] = np.array([1], dtype=np.int32)
 
     return write_set(engine, path, len(local["ids"]),
-                     lambda part: write_snapshot(part, local, total=total, files=ranks, **kw), "PartType0", header)
+                     lambda part, total: write_snapshot(part, local, total=total, files=ranks, **kw),
+                     "PartType0", header)
 
 
 def _shift_into_box(pos: np.ndarray, lo: np.ndarray, hi: np.ndarray, periodic: np.ndarray) -> np.ndarray:

@@ -372,17 +372,6 @@ impl<const D: usize> GhostLayer<D> {
         }
     }
 
-    /// The owned particle behind entry `j` (itself when `j` is owned). Panics
-    /// for a ghost from another rank, which has no local source.
-    #[inline]
-    pub fn source(&self, j: usize, n_real: usize) -> usize {
-        if j < n_real {
-            j
-        } else {
-            self.origins[j - n_real].source
-        }
-    }
-
     /// Where entry j's current value is read: its owned source for a local
     /// periodic image, the particle's own copy for an image from another rank
     /// whose own copy is also here (so an in-place sweep sees its own
