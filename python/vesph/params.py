@@ -16,11 +16,15 @@ from typing import Any, Dict, Optional
 
 import yaml
 
+from .errors import InputError
+
 __all__ = ["ParameterError", "Params", "Key", "SCHEMA", "SCHEME_KEYS", "load_params", "markdown_reference"]
 
 
-class ParameterError(ValueError):
-    """Invalid parameters; the message names the dotted key and, for files, ``FILE:LINE``."""
+class ParameterError(InputError):
+    """Invalid parameters; the message names the dotted key and, for files, ``FILE:LINE``.
+
+    An :class:`vesph.errors.InputError`, hence also a ``ValueError``."""
 
 
 Check = namedtuple("Check", "desc ok")  # desc for errors and docs ("> 1", "in (0, 1]"); ok(value) -> bool

@@ -54,6 +54,7 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .errors import InputError
 from .distributed import check_sources, rank_file, write_set  # noqa: F401 (rank_file: part of the API)
 
 #: the Header's "Snapshot date": fixed, so that restarts reproduce snapshots bit for bit
@@ -95,7 +96,7 @@ UNIT_NAMES = {
 _CGS_SYMBOL = {"M": "g", "L": "cm", "t": "s", "I": "A", "T": "K"}
 
 
-class SnapshotError(ValueError):
+class SnapshotError(InputError):
     """A file that is not a readable snapshot; the message names the file and the problem."""
 
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = ["SedovSolution", "sedov", "xi0"]
 
@@ -127,6 +126,8 @@ def sedov(nu: int, gamma: float, lam_min: float = 1e-3) -> SedovSolution:
         raise ValueError(f"the Sedov solution is for nu = 1, 2 or 3 dimensions, got {nu}")
     if not gamma > 1.0:
         raise ValueError(f"gamma must exceed 1, got {gamma}")
+    from scipy.integrate import solve_ivp  # here, not at import: scipy costs the CLI ~0.3 s to start
+
     gp1, gm1 = gamma + 1.0, gamma - 1.0
     y0 = [2.0 / gp1, math.log(gp1 / gm1), math.log(2.0 / gp1), 0.0, 0.0]
     s_end = math.log(lam_min)
