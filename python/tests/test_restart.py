@@ -86,7 +86,7 @@ def test_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     time.sleep(0.3)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=60)
-    assert p.returncode == 130, err
+    assert p.returncode == 143, err   # 128 + SIGTERM, as shells report it (SIGINT gives 130)
     assert "SIGTERM" in err and "--resume" in err
     cks = list((out / "checkpoints").glob("checkpoint_*.hdf5"))
     assert len(cks) == 1

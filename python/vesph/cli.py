@@ -4,10 +4,20 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
-from . import problems
-from .params import ParameterError, load_params, scheme_spec_overrides
+from . import __version__, problems
+from .errors import EXIT_CODES, EngineUnusable, InputError, VesphError
+from .params import SCHEME_KEYS, ParameterError, capped_threads, load_params, scheme_spec_overrides
+
+#: scheme.name -> one line about it, for `vesph list` (README.md's table)
+SCHEME_ABOUT = {
+    "ssph": "standard SPH, Lagrangian with grad-h terms (Z = m)",
+    "disph": "energy-weighted, density-independent SPH (Z = m u); the default",
+    "pa": "pressure-power SPH, y = p^alpha (scheme.alpha; 1 is DISPH, 1/gamma pressure-entropy SPH)",
+    "volume": "the alpha -> 0 limit: sum_j V_j W_ij = 1 solved by SOR or CG every step (Z = V)",
+}
 
 
 def _params_for(target: str, args):
@@ -113,7 +123,13 @@ def cmd_bench(args) -> int:
     unknown = [s for s in schemes if s not in bench.SCHEMES]
     if unknown:
         raise ValueError(f"unknown scheme(s) {', '.join(unknown)} (known: {', '.join(bench.SCHEMES)})")
-    threads = [int(t) for t in args.threads.split(",")]
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+    except ValueError:
+        raise InputError(f"--threads must be comma-separated whole numbers, got {args.threads}") from None
+    if min(threads) < 0:
+        raise InputError(f"--threads must be thread counts >= 0 (0 = all cores), got {args.threads}")
+    threads = list(dict.fromkeys(capped_threads(t, "--threads") for t in threads))
     if args.timesteps:
         from . import bench_timesteps
 
@@ -143,9 +159,26 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_list(args) -> int:
+    print("problems (vesph run PROBLEM; --dim D):")
+    for name in problems.names():
+        dims, about = problems.ABOUT.get(name, ((), ""))
+        print(f"  {name:15s} {'/'.join(map(str, dims)) + '-D':9s} {about}")
+    print("schemes (--scheme S, or scheme.name):")
+    for name in SCHEME_KEYS:
+        print(f"  {name:15s} {SCHEME_ABOUT.get(name, '')}")
+    return 0
+
+
+def _positive(option: str, value) -> None:
+    if value is not None and not value >= 1:
+        raise InputError(f"{option} must be a positive whole number, got {value}")
+
+
 def cmd_plot(args) -> int:
     from .plot import plot_snapshot
 
+    _positive("--resolution", args.resolution)
     try:
         print(plot_snapshot(args.snapshot, field=args.field, out=args.out, view=args.view,
                             resolution=args.resolution, log=args.log))
@@ -157,14 +190,21 @@ def cmd_plot(args) -> int:
 def cmd_movie(args) -> int:
     from .plot import movie
 
+    _positive("--resolution", args.resolution)
+    _positive("--fps", args.fps)
     print(movie(args.directory, field=args.field, out=args.out, view=args.view, resolution=args.resolution,
                 fps=args.fps, log=args.log))
     return 0
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="vesph", description="Volume-element SPH")
+    parser = argparse.ArgumentParser(prog="vesph", description="Volume-element SPH",
+                                     epilog="exit status: " + "; ".join(f"{k} {v.split(';')[0].split(' (')[0]}"
+                                                                        for k, v in EXIT_CODES.items()))
+    parser.add_argument("--version", action="version", version=f"vesph {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    ls = sub.add_parser("list", help="list the built-in problems and the schemes")
+    ls.set_defaults(func=cmd_list)
     r = sub.add_parser("run", help="run a built-in problem or a parameter file")
     r.add_argument("target", help=f"a problem ({', '.join(problems.names())}) or a FILE.yml")
     r.add_argument("--dim", type=int, help="number of dimensions (problem.dim)")
@@ -226,21 +266,50 @@ def main(argv=None) -> int:
     mv.add_argument("--log", action="store_true", help="logarithmic colour or y scale")
     mv.set_defaults(func=cmd_movie)
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ParameterError, ValueError) as e:
-        print(f"vesph: error: {e}", file=sys.stderr)
-        return 2
-    except RuntimeError as e:
-        print(f"vesph: run failed: {e}", file=sys.stderr)
-        return 1
-    except Exception as e:  # noqa: BLE001
-        from .run import RunInterrupted
-
-        if isinstance(e, RunInterrupted):
-            print(f"vesph: stopped by {e}", file=sys.stderr)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except Exception as e:  # noqa: BLE001
+            code, message = _failure(e)
+            if code is None:
+                raise
+            print(message, file=sys.stderr)
+            return code
+        except KeyboardInterrupt:
+            print("vesph: interrupted (SIGINT)", file=sys.stderr)
             return 130
-        raise
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line, `vesph: warning: ...`, without the source line."""
+    print(f"vesph: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def _failure(e: BaseException):
+    """(exit status, one-line message) for an exception; (None, None) for a bug (a traceback)."""
+    from .errors import MaxStepsReached, OutputError, RunFailed
+
+    signame = getattr(e, "signame", None)
+    if signame is None and type(e).__name__ == "RunInterrupted":
+        signame = str(e).split(" ", 1)[0]
+    if signame is not None:
+        return (143 if signame == "SIGTERM" else 130), f"vesph: stopped by {e}"
+    if isinstance(e, InputError) or (isinstance(e, ValueError) and not isinstance(e, VesphError)):
+        return 2, f"vesph: error: {e}"
+    if isinstance(e, MaxStepsReached):
+        return e.exit_code, f"vesph: stopped: {e}"
+    if isinstance(e, (RunFailed, EngineUnusable)) or (isinstance(e, RuntimeError) and not isinstance(e, VesphError)):
+        return getattr(e, "exit_code", 1), f"vesph: run failed: {e}"
+    if isinstance(e, OutputError):
+        return e.exit_code, f"vesph: output error: {e}"
+    if isinstance(e, VesphError):
+        return e.exit_code, f"vesph: error: {e}"
+    if isinstance(e, FileNotFoundError):
+        return 2, f"vesph: error: {e}"
+    if isinstance(e, OSError):
+        return 4, f"vesph: output error: {e}"
+    return None, None
 
 
 if __name__ == "__main__":

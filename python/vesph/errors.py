@@ -64,3 +64,10 @@ EXIT_CODES = {
     130: "stopped by SIGINT (Ctrl-C); a checkpoint was written",
     143: "stopped by SIGTERM; a checkpoint was written",
 }
+
+
+def exit_code_table() -> str:
+    """EXIT_CODES as a Markdown table (README.md and docs/quickstart.md hold it; a test checks them)."""
+    rows = ["| exit status | meaning |", "|---|---|"]
+    rows += [f"| {code} | {meaning} |" for code, meaning in EXIT_CODES.items()]
+    return "\n".join(rows) + "\n"

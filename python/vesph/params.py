@@ -8,7 +8,9 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import os
 import re
+import warnings
 from collections import namedtuple
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,7 +102,10 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
         "dir": Key("str", "out", "output directory"),
         "snapshots": Key("int", 10, "number of snapshot intervals; snapshots at t=0 and every end/snapshots, "
                          "the last exactly at time.end", check=_bound(1, lo_closed=True)),
-        "plot": Key("bool", True, "write plots of the snapshots"),
+        "plot": Key("bool", True, "write OUT/PROBLEM.png of the final state: for a shock tube its profiles "
+                    "against the exact solution (grey bands: outside the L1 window), for any other run the "
+                    "density of the last snapshot as `vesph plot` draws it (a profile in 1-D, a map in 2-D, "
+                    "slice and projection in 3-D); `vesph plot` and `vesph movie` draw any snapshot"),
         "distributed": Key("bool", False, "under MPI, every rank writes its own particles to "
                            "snapshot_NNNN.R.hdf5 and snapshot_NNNN.hdf5 is a master file of virtual datasets "
                            "over them (SWIFT's distributed snapshots), and likewise for checkpoints; false "
@@ -109,7 +114,9 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
                                 check=_bound(0, lo_closed=True)),
         "checkpoint_minutes": Key("float", 0.0, "write a checkpoint every M minutes of wall-clock time; 0 = never",
                                   check=_bound(0, lo_closed=True)),
-        "log_every": Key("int", 0, "print a log line every N steps; 0 = no per-step printing",
+        "log_every": Key("int", 0, "print a line on stdout every N steps (step, t, dt, total energy and its "
+                         "drift, smoothing-length and solver iterations, as in steps.csv), also with --quiet; "
+                         "0 = no per-step printing",
                          check=_bound(0, lo_closed=True)),
     },
     "hydro": {
@@ -131,13 +138,20 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
                        "true/false mean on/off", choices=("auto", "on", "off"), bool_as=("off", "on")),
     },
     "run": {
-        "threads": Key("int", 0, "worker threads; 0 = all cores", check=_bound(0, lo_closed=True)),
-        "seed": Key("int", 0, "random seed", check=_bound(0, lo_closed=True)),
+        "threads": Key("int", 0, "worker threads; 0 = all cores; a value above the cores available to the "
+                       "process is capped at them, with a warning", check=_bound(0, lo_closed=True)),
     },
     "scheme": {
         "name": Key("str", "disph", "SPH formulation; the other scheme keys depend on it",
                     choices=tuple(SCHEME_KEYS), variants=SCHEME_KEYS),
     },
+}
+
+
+#: keys that were removed: dotted -> (their old default, why). Files written before (parameters_used.yml,
+#: checkpoints) still load when they hold the old default; any other value is an error saying why.
+REMOVED: Dict[str, tuple] = {
+    "run.seed": (0, "no problem generator draws random numbers, so the seed never changed a run; delete the key"),
 }
 
 
@@ -350,6 +364,16 @@ def load_params(path=None, text=None, overrides=(), problem_defaults=None) -> Pa
     if isinstance(overrides, str):
         overrides = (overrides,)
     entries += [_override_entry(o) for o in overrides]
+    kept = []
+    for entry in entries:
+        dotted, v, kwhere = entry[0], entry[1], entry[2]
+        if dotted in REMOVED:
+            old_default, why = REMOVED[dotted]
+            if v == old_default and not isinstance(v, bool):
+                continue
+            raise ParameterError(f"{kwhere}: {dotted} was removed: {why}")
+        kept.append(entry)
+    entries = kept
 
     name_key = SCHEMA["scheme"]["name"]
     scheme = name_key.default
@@ -390,6 +414,25 @@ def _table(keys: Dict[str, Key], prefix: str) -> list:
     return rows
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity, else os.cpu_count())."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_threads(requested: int, what: str = "run.threads") -> int:
+    """`requested` worker threads (0 = all cores), capped at the available cores with a warning:
+    more threads than cores only slow a run down (100000 would start 100000 threads)."""
+    cores = available_cores()
+    if requested > cores:
+        warnings.warn(f"{what} = {requested} is more than the {cores} cores available to this process; "
+                      f"using {cores}", stacklevel=3)
+        return cores
+    return requested
+
+
 def scheme_spec_overrides(spec: str) -> list:
     """A scheme spec as `--set` overrides: 'pa:0.1' -> ['scheme.name=pa', 'scheme.alpha=0.1']."""
     name, _, alpha = spec.partition(":")
@@ -415,6 +458,11 @@ def markdown_reference() -> str:
             for choice, sub in (k.variants or {}).items():
                 out += [f"### `{sec}.{name}: {choice}`", ""]
                 out += (_table(sub, f"{sec}.") if sub else ["No further keys."]) + [""]
+    if REMOVED:
+        out += ["## Removed keys", "",
+                "Files that still hold one with its old default load as before (older parameters_used.yml "
+                "and checkpoints); any other value is an error.", ""]
+        out += [f"- `{dotted}` (was `{_fmt(old)}`): {why}." for dotted, (old, why) in REMOVED.items()] + [""]
     return "\n".join(out)
 
 

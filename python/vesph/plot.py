@@ -33,6 +33,7 @@ def shock_tube(runs: dict, exact, time: float, out, title: str = "", dim: int = 
 
     `runs` maps a label (e.g. the scheme) to engine/snapshot arrays; `exact(x, t)`
     gives the exact profiles. In 2-D and 3-D the particles are binned along x.
+    Grey bands (in the legend) mark |x| > window, outside the L1 errors.
     """
     plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
@@ -50,7 +51,7 @@ def shock_tube(runs: dict, exact, time: float, out, title: str = "", dim: int = 
                 edges = np.linspace(-1, 1, max(8, int(2.0 / width)) + 1)
                 centres, means = binned(f["x"], f[q], edges)
                 ax.plot(centres, means, ".-", lw=1.0, ms=3, label=f"{label} (binned in x)")
-        ax.axvspan(-1, -window, color="0.92", lw=0)
+        ax.axvspan(-1, -window, color="0.92", lw=0, label=f"not in the L1 errors (|x| > {window:g})")
         ax.axvspan(window, 1, color="0.92", lw=0)
         ax.set_ylabel(LABELS[q])
         ax.set_xlim(-1, 1)
@@ -175,6 +176,8 @@ def _images(points: np.ndarray, radius: np.ndarray, lo, hi, periodic) -> tuple:
 
 def grid_shape(lo, hi, resolution: int) -> tuple:
     """Cells along each of two axes: `resolution` along the longer one, square cells."""
+    if not (isinstance(resolution, (int, np.integer)) and resolution >= 1):
+        raise ValueError(f"resolution must be a positive whole number of map cells, got {resolution!r}")
     size = np.asarray(hi, float) - np.asarray(lo, float)
     cell = size.max() / resolution
     return tuple(int(max(4, round(s / cell))) for s in size)
@@ -446,6 +449,8 @@ def movie(directory, field: str = "rho", out=None, view: Optional[str] = None, r
     3-D run `view` is "slice" (default) or "projection". Returns the GIF, or the
     folder of PNGs.
     """
+    if not (isinstance(fps, (int, float, np.integer, np.floating)) and fps > 0 and np.isfinite(fps)):
+        raise ValueError(f"fps must be a positive number of frames per second, got {fps!r}")
     from matplotlib import animation
 
     from .snapshot import read_snapshot

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import problems
 from .analysis import profile_l1, tube_fields
-from .params import Params
+from .params import Params, capped_threads
 from .problems.base import Problem
 from .snapshot import read_snapshot, snapshot_path, write_distributed_snapshot, write_snapshot
 
@@ -56,7 +56,7 @@ def engine_options(params: Params, dim: int) -> dict:
         dt_max=params["time.dt_max"],
         individual_steps=params["time.individual_steps"],
         limiter=params["time.limiter"],
-        threads=params["run.threads"],
+        threads=capped_threads(params["run.threads"]),
     )
 
 
@@ -196,6 +196,7 @@ class RunInterrupted(Exception):
         super().__init__(f"{signame} at t = {time:g}: checkpoint written to {checkpoint}; "
                          f"continue with --resume {out}")
         self.checkpoint = checkpoint
+        self.signame = signame    # the CLI exits 130 for SIGINT, 143 for SIGTERM
 
 
 class Progress:
@@ -214,21 +215,47 @@ class Progress:
             return
         now = wallclock.perf_counter()
         if self.t0 is None:
-            self.t0, self.steps0 = engine.time, engine.steps
+            # the first call only sets the baseline: a line now could show no rate ("0.0 steps/s")
+            self.t0, self.steps0, self.start, self.last = engine.time, engine.steps, now, now
+            if not final:
+                return
         if not final and now - self.last < (0.5 if self.tty else 30.0):
             return
         self.last = now
         wall = max(now - self.start, 1e-9)
-        rate = (engine.steps - self.steps0) / wall
-        done = (engine.time - self.t0) / max(self.t_end - self.t0, 1e-300)
-        left = f"{wall * (1 - done) / done:.0f} s" if done > 0 else "?"  # no rate yet at the first line
         width = 24
+        done = (engine.time - self.t0) / max(self.t_end - self.t0, 1e-300)
         bar = "#" * int(width * min(done, 1.0))
-        line = (f"[{bar:<{width}}] t = {engine.time:.4g}/{self.t_end:g}  step {engine.steps}  "
-                f"dt = {engine.next_dt:.2e}  {rate:.1f} steps/s  left {left}")
+        line = f"[{bar:<{width}}] t = {engine.time:.4g}/{self.t_end:g}  step {engine.steps}  dt = {engine.next_dt:.2e}"
+        if engine.steps > self.steps0:
+            line += f"  {(engine.steps - self.steps0) / wall:.1f} steps/s"
+            if not final and done > 0:
+                line += f"  left {wall * (1 - done) / done:.0f} s"
         print(("\r" + line) if self.tty else line, end="" if self.tty and not final else "\n",
               file=sys.stderr, flush=True)
+        self.open_line = self.tty and not final
 
+    def clear(self):
+        """Ends a tty status line, so that other output starts on a line of its own."""
+        if getattr(self, "open_line", False):
+            print(file=sys.stderr, flush=True)
+            self.open_line = False
+
+
+def print_log_lines(rows: dict, every: int, e0: float, progress: Optional[Progress] = None) -> None:
+    """output.log_every: one line on stdout for each step of `rows` (a drained step log) that is a
+    multiple of `every`."""
+    if not every:
+        return
+    for k, step in enumerate(rows.get("step", ())):
+        if step % every:
+            continue
+        if progress is not None:
+            progress.clear()
+        drift = (rows["energy"][k] - e0) / abs(e0) if e0 else float("nan")
+        print(f"step {step}  t = {rows['time'][k]:.6g}  dt = {rows['dt'][k]:.3e}  E = {rows['energy'][k]:.10g}  "
+              f"drift {drift:+.3e}  h iterations {rows['h_iterations'][k]}  solver iterations "
+              f"{rows['solver_iterations'][k]} (residual {rows['solver_residual'][k]:.2e})", flush=True)
 
 def resume_state(out):
     """(params, problem, engine, next snapshot, e0) from the newest checkpoint under `out`."""
@@ -313,7 +340,10 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                 try:
                     engine.advance_to(target, chunk)
                 finally:
-                    log.append(engine.drain_log())
+                    rows = engine.drain_log()
+                    log.append(rows)
+                    if root:
+                        print_log_lines(rows, params["output.log_every"], e0, progress)
                 progress.update(engine)
                 reached = engine.time >= target
                 if reached:
@@ -342,15 +372,31 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     result = RunResult(problem=problem, out_dir=out, arrays=arrays, time=engine.time, steps=engine.steps,
                        wall_seconds=wall, snapshots=written, totals=totals,
                        energy_drift=(totals["energy"] - e0) / abs(e0))
+    want_plot = params["output.plot"] if plot is None else plot
     if problem.exact is not None and root:
+        from .problems.tube_metrics import seam_time, seam_warning
+
         f = tube_fields(arrays)
         result.l1 = profile_l1(f["x"], f, problem.exact(f["x"], engine.time), problem.window)
+        seam = seam_warning(problem, engine.time)
+        if seam:
+            warnings.warn(seam, stacklevel=2)
+        ts = seam_time(problem)
         (out / "errors.json").write_text(json.dumps({"time": engine.time, "scheme": engine.scheme,
-                                                     "dim": problem.dim, "l1": result.l1}, indent=2))
-        if params["output.plot"] if plot is None else plot:
+                                                     "dim": problem.dim, "l1": result.l1,
+                                                     "seam_time": ts if ts < float("inf") else None,
+                                                     "reference_valid": seam is None}, indent=2))
+        if want_plot:
             from .plot import shock_tube
 
+            note = f" (waves from x = ±1 in the window since t = {ts:.3g})" if seam else ""
             shock_tube({engine.scheme: arrays}, problem.exact, engine.time, out / f"{problem.name}.png",
-                       title=f"{problem.name}, {problem.dim}-D, {engine.scheme}, t = {engine.time:g}",
+                       title=f"{problem.name}, {problem.dim}-D, {engine.scheme}, t = {engine.time:g}{note}",
                        dim=problem.dim, window=problem.window)
+    elif root and want_plot and written:
+        # no exact profile: the final snapshot as `vesph plot` draws it (1-D profile, 2-D map, 3-D slice
+        # and projection of the density)
+        from .plot import plot_snapshot
+
+        plot_snapshot(written[-1], field="rho", out=out / f"{problem.name}.png", resolution=200)
     return result

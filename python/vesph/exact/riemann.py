@@ -199,6 +199,11 @@ class RiemannProblem:
         u = p / ((self.gamma - 1.0) * rho)
         return {"rho": rho, "v": v, "p": p, "u": u}
 
+    def wave_speeds(self) -> tuple:
+        """(slowest, fastest) signal speed of the solution: the left and right shocks, or the heads of
+        the rarefactions (the outermost edges of the wave pattern)."""
+        return float(self.star.left_speeds[0]), float(self.star.right_speeds[0])
+
     def shock_positions(self, t) -> dict:
         """Return {'left': x, 'right': x} positions of the shocks at time t, None for a rarefaction."""
         st = self.star

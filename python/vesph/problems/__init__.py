@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+import os
 from typing import Callable, Dict
 
 from .base import Problem
+from ..errors import InputError
 from . import contact, gresho, kh, noh, sedov, shocktube, square, tube_metrics
 
 #: problem name -> generator(dim, resolution, gamma) -> Problem
@@ -49,15 +52,75 @@ METRICS: Dict[str, Callable[..., dict]] = {
 }
 
 
+#: problem name -> (its dimensions, one line about it), for `vesph list`
+ABOUT: Dict[str, tuple] = {
+    "sod": ((1, 2, 3), "Sod's shock tube (1978) against the exact Riemann solution"),
+    "strong-shock": ((1, 2, 3), "Toro's test 3, a strong shock (P = 1000 | 0.01), against the exact solution"),
+    "contact": ((1, 2), "a contact discontinuity (density 4 | 1) at rest at uniform pressure"),
+    "contact-moving": ((1, 2), "the same contact advected at v = 1"),
+    "square": ((2,), "Saitoh & Makino's (2013) dense square at uniform pressure"),
+    "kh": ((2,), "the Kelvin-Helmholtz instability of McNally, Lyra & Passy (2012)"),
+    "sedov": ((2, 3), "the Sedov-Taylor point blast against its similarity solution"),
+    "gresho": ((2,), "the Gresho-Chan vortex, a steady rotating flow"),
+    "noh": ((2,), "Noh's implosion, cold gas streaming inwards"),
+}
+
+#: rough peak memory per particle of a run: the engine's ~560 B (docs/performance.md), the
+#: generator's arrays and the copies a snapshot makes
+BYTES_PER_PARTICLE = 1024
+
+
 def names():
     """The built-in problem names."""
     return sorted(GENERATORS)
 
 
+def physical_memory() -> float:
+    """This machine's memory in bytes (inf where the OS does not say)."""
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return float("inf")
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("TiB", 2.0**40), ("GiB", 2.0**30), ("MiB", 2.0**20)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1024:.3g} KiB"
+
+
+def estimated_particles(name: str, dim: int, resolution: int, gamma: float) -> float:
+    """The particle count of problem `name` at `resolution` (0: the default), without building it:
+    the counts at the default resolution r0 and at 2 r0 give the power of the resolution it grows
+    with (dim for a box, 1 for a tube of fixed cross-section in lattice spacings)."""
+    base = GENERATORS[name](dim=dim, resolution=0, gamma=gamma)
+    n0 = base.info.get("resolution") if base.info else None
+    if not resolution or not n0:
+        return float(len(base.masses))
+    double = GENERATORS[name](dim=dim, resolution=2 * n0, gamma=gamma)
+    power = max(1, min(dim, round(math.log2(len(double.masses) / len(base.masses)))))
+    return len(base.masses) * (float(resolution) / float(n0)) ** power
+
+
+def check_memory(name: str, dim: int, resolution: int, gamma: float) -> None:
+    """Refuses (InputError) a resolution whose particles would not fit in this machine's memory."""
+    if not resolution:
+        return
+    n = estimated_particles(name, dim, resolution, gamma)
+    need, have = n * BYTES_PER_PARTICLE, physical_memory()
+    if need > have:
+        raise InputError(f"problem.resolution = {resolution}: {name} in {dim}-D would have about {n:.3g} particles "
+                         f"and need about {_bytes(need)} of memory (~{BYTES_PER_PARTICLE} B per particle), more "
+                         f"than this machine's {_bytes(have)}")
+
+
 def make(name: str, dim: int, resolution: int, gamma: float) -> Problem:
-    """Builds the initial conditions of problem `name`."""
+    """Builds the initial conditions of problem `name`; refuses (InputError) a resolution whose
+    particles would not fit in memory, before allocating them."""
     if name not in GENERATORS:
         raise ValueError(f"unknown problem '{name}' (known: {', '.join(names())})")
+    check_memory(name, dim, resolution, gamma)
     return GENERATORS[name](dim=dim, resolution=resolution, gamma=gamma)
 
 

@@ -1,8 +1,10 @@
 """Riemann-problem shock tubes in 1, 2 and 3 dimensions.
 
-The tube is -1 < x < 1 with the interface at x = 0, periodic at x = ±1 (the
-second interface there sends its waves inwards, but they stay outside the
-measuring window |x| < 0.5 until well after the end time). Particles have
+The tube is -1 < x < 1 with the interface at x = 0, periodic at x = ±1. The
+second interface there sends its waves inwards; they reach the measuring
+window |x| < 0.5 at tube_metrics.seam_time (t = 0.285 for Sod, 0.0134 for
+the strong shock, after the default end times), and the L1 errors warn past
+it. Particles have
 equal masses; the density jump comes from the lattice spacing. In 2-D and
 3-D the cross-section is periodic and 16 left-state spacings wide, and
 both lattices tile it exactly.

@@ -2,28 +2,66 @@
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 
 from ..analysis import binned, profile_l1, tube_fields
+from ..exact.riemann import RiemannProblem
 
-#: Toro's test 3 (gamma = 1.4): the shock speed, used if the problem carries no Riemann solution
-STRONG_SHOCK_SPEED = 23.5175
+
+def _riemann(problem) -> RiemannProblem:
+    rp = problem.info.get("riemann") if problem.info else None
+    if rp is None:
+        raise ValueError(f"problem {problem.name}: no exact Riemann solution (problem.info['riemann'])")
+    return rp
+
+
+def seam_time(problem) -> float:
+    """When waves from the periodic tube's second interface reach the window |x| < problem.window.
+
+    The tube's ends x = box_lo and box_hi are one point, where the right state meets the left one:
+    a second Riemann problem, the mirror image (right state on its left). Its slowest wave leaves
+    box_hi towards -x and its fastest leaves box_lo towards +x; the exact solution of the central
+    interface alone holds in the window until the first of them arrives. inf for a tube that is
+    not periodic along x, or with no Riemann solution."""
+    rp = problem.info.get("riemann") if problem.info else None
+    if rp is None or not bool(np.asarray(problem.periodic).reshape(-1)[0]):
+        return math.inf
+    try:
+        slow, fast = RiemannProblem(rp.right, rp.left, rp.gamma).wave_speeds()
+    except ValueError:  # the seam opens a vacuum: two rarefactions, whose heads lead
+        slow, fast = rp.right.v - rp.aR, rp.left.v + rp.aL
+    lo, hi, w = float(problem.box_lo[0]), float(problem.box_hi[0]), float(problem.window)
+    t = math.inf
+    if slow < 0:
+        t = min(t, (hi - w) / -slow)
+    if fast > 0:
+        t = min(t, (-w - lo) / fast)
+    return t
+
+
+def seam_warning(problem, time: float):
+    """A one-line warning when the L1 window at `time` already holds waves of the tube's second
+    interface (see `seam_time`), else None."""
+    ts = seam_time(problem)
+    if time <= ts:
+        return None
+    return (f"{problem.name} at t = {time:g}: waves from the periodic tube's second interface (x = ±"
+            f"{float(problem.box_hi[0]):g}) reach the L1 window |x| < {problem.window:g} at t = {ts:.3g}, "
+            f"so the L1 errors are against the wrong reference (one interface only); keep time.end <= {ts:.3g}")
 
 
 def tube_l1(arrays: dict, time: float, problem) -> dict:
-    """l1_rho, l1_v, l1_p: mean over particles with |x| < problem.window of |q_i - q_exact(x_i, t)|."""
+    """l1_rho, l1_v, l1_p: mean over particles with |x| < problem.window of |q_i - q_exact(x_i, t)|;
+    warns when waves of the tube's second interface have reached the window (`seam_warning`)."""
+    message = seam_warning(problem, time)
+    if message:
+        warnings.warn(message, stacklevel=2)
     f = tube_fields(arrays)
     l1 = profile_l1(f["x"], f, problem.exact(f["x"], time), problem.window)
     return {"l1_rho": l1["rho"], "l1_v": l1["v"], "l1_p": l1["p"]}
-
-
-def _speeds(problem):
-    """(contact speed, right shock speed) from the problem's Riemann solution, else Toro's test 3."""
-    rp = problem.info.get("riemann") if problem.info else None
-    star = getattr(rp, "star", None) if rp is not None else None
-    if star is not None and getattr(star, "right_wave", None) == "shock":
-        return float(star.v), float(star.right_speeds[0])
-    return 19.5975, STRONG_SHOCK_SPEED
 
 
 def shock_position(arrays: dict, time: float, problem) -> float:
@@ -34,8 +72,7 @@ def shock_position(arrays: dict, time: float, problem) -> float:
     density is first averaged in x-bins half the median smoothing length wide."""
     x = np.asarray(arrays["positions"], dtype=float)[:, 0]
     rho = np.asarray(arrays["densities"], dtype=float)
-    x_contact, _ = _speeds(problem)
-    x_contact *= time
+    x_contact = _riemann(problem).star.v * time
     right = (x > x_contact) & (x < problem.window)
     xs, rs = x[right], rho[right]
     if problem.dim > 1:
@@ -60,9 +97,11 @@ def sod_metrics(arrays: dict, time: float, problem) -> dict:
 
 def strong_shock_metrics(arrays: dict, time: float, problem) -> dict:
     """L1 errors as for Sod, plus shock_position (see `shock_position`), shock_position_exact
-    (23.5175 t) and shock_position_error = measured - exact."""
+    (S t with S the exact right shock speed, 23.5175 for Toro's test 3) and shock_position_error =
+    measured - exact."""
     out = tube_l1(arrays, time, problem)
-    _, speed = _speeds(problem)
+    star = _riemann(problem).star
+    speed = float(star.right_speeds[0]) if star.right_wave == "shock" else math.nan
     xs = shock_position(arrays, time, problem)
     out.update(shock_position=xs, shock_position_exact=speed * time, shock_position_error=xs - speed * time)
     return out
