@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ErrorKind {
     /// the initial conditions or settings are unusable
     InvalidInput,
@@ -10,8 +10,9 @@ pub enum ErrorKind {
     SolverFailed,
     /// a particle's state became non-finite or non-positive during the run
     NonPhysical,
-    /// internal: a support radius outgrew the ghost layer, which must be rebuilt wider
-    GhostsTooNarrow,
+    /// internal: a support radius outgrew the ghost layer, which must be rebuilt
+    /// to cover at least `wanted` (the largest support any particle asked for)
+    GhostsTooNarrow { wanted: f64 },
     /// internal: a scheme's cells reach past the other ranks' copies
     /// ([`crate::scheme::Scheme::ghost_depth`]); the ghost layer must be rebuilt deeper
     GhostsTooShallow,
@@ -40,6 +41,20 @@ impl Error {
         Error {
             kind: ErrorKind::NonPhysical,
             message: message.into(),
+        }
+    }
+    /// The internal request to rebuild the ghost layer wider than `wanted`.
+    pub fn ghosts_too_narrow(wanted: f64) -> Self {
+        Error {
+            kind: ErrorKind::GhostsTooNarrow { wanted },
+            message: format!("a support radius of {wanted:e} outgrew the ghost layer"),
+        }
+    }
+    /// The support radius a [`ErrorKind::GhostsTooNarrow`] error asks the ghosts to cover.
+    pub fn wanted_reach(&self) -> Option<f64> {
+        match self.kind {
+            ErrorKind::GhostsTooNarrow { wanted } => Some(wanted),
+            _ => None,
         }
     }
     /// Prefixes the message with where it happened.

@@ -26,6 +26,10 @@ use crate::sfc;
 use crate::smoothing::{Reach, SmoothingSettings};
 use crate::viscosity::Viscosity;
 
+/// How many times one step may rebuild its ghost layer (wider or deeper)
+/// before the growing supports are reported as a failure.
+const MAX_GHOST_REBUILDS: usize = 12;
+
 /// U + ΔU, or U exp(ΔU / U) where the linear step would take U below half
 /// its value. Strong cooling is p dV work, proportional to U (dU/dt =
 /// -(γ-1) U ∇·v for an ideal gas), whose exact solution is that exponential:
@@ -583,14 +587,23 @@ impl<const D: usize> Simulation<D> {
             self.timings.volumes += clock.elapsed().as_secs_f64();
             match outcome {
                 Ok(report) => break report,
-                Err(e) if e.kind == ErrorKind::GhostsTooNarrow && attempts < 12 => {
+                Err(e) => match (e.kind, attempts < MAX_GHOST_REBUILDS) {
                     // a support outgrew the ghosts: widen them and solve again
-                    let wanted: f64 = e.message.parse().unwrap_or(2.0 * margin);
-                    margin = (1.3 * wanted).clamp(1.5 * margin, 4.0 * margin);
-                }
-                // the scheme now asks for deeper copies: build them and solve again
-                Err(e) if e.kind == ErrorKind::GhostsTooShallow && attempts < 12 => {}
-                Err(e) => return Err(e.context(where_("volume"))),
+                    (ErrorKind::GhostsTooNarrow { wanted }, true) => {
+                        margin = (1.3 * wanted).clamp(1.5 * margin, 4.0 * margin);
+                    }
+                    // the scheme now asks for deeper copies: build them and solve again
+                    (ErrorKind::GhostsTooShallow, true) => {}
+                    (ErrorKind::GhostsTooNarrow { wanted }, false) => {
+                        return Err(Error::solver(format!(
+                            "smoothing lengths kept growing: a support radius of {wanted:.3e} after \
+                             {MAX_GHOST_REBUILDS} widenings of the neighbour search (the particles \
+                             are too sparse for hydro.eta, or the state is blowing up)"
+                        ))
+                        .context(where_("volume")))
+                    }
+                    _ => return Err(e.context(where_("volume"))),
+                },
             }
         };
         self.last_volume_report = report;

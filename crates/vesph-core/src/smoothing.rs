@@ -16,7 +16,7 @@ use std::cell::RefCell;
 use rayon::prelude::*;
 
 use crate::cells::CellGrid;
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, sub};
 use crate::kernel::Kernel;
 use crate::particles::Particles;
@@ -53,7 +53,7 @@ pub struct SmoothingReport {
 }
 
 /// Support radii beyond `reach` would need neighbours the ghost layer lacks:
-/// the particle stops there and the pass reports [`ErrorKind::GhostsTooNarrow`].
+/// the particle stops there and the pass reports [`crate::ErrorKind::GhostsTooNarrow`].
 #[derive(Clone, Copy, Debug)]
 pub struct Reach(pub f64);
 
@@ -141,10 +141,7 @@ fn solve_one<const D: usize>(
     let final_step = s.tolerance.sqrt();
     for it in 0..s.max_iterations {
         if gamma_k * h > reach.0 {
-            return Err(Error {
-                kind: ErrorKind::GhostsTooNarrow,
-                message: format!("{}", gamma_k * h),
-            });
+            return Err(Error::ghosts_too_narrow(gamma_k * h));
         }
         if gamma_k * h > radius {
             // (re)gather candidates with some slack
@@ -283,48 +280,155 @@ pub fn solve<const D: usize>(
         curl_v: parts.curl_v.as_mut_ptr(),
         neighbours: parts.neighbours.as_mut_ptr(),
     };
-    let outcome = {
-        // the solve reads positions, velocities, weights and IDs through `p`,
-        // and a particle's own h through `out`; it writes only the six
-        // result fields of its own particle
-        let p: &Particles<D> = parts;
-        let out = &out;
-        (0..n)
-            .into_par_iter()
-            .map(|k| {
-                let i = index(k);
-                CANDIDATES.with(|c| {
-                    // SAFETY: slot i is this task's own
-                    let h0 = unsafe { *out.h.add(i) };
-                    let r =
-                        solve_one(i, h0, p, grid, kernel, settings, reach, &mut c.borrow_mut())?;
-                    // SAFETY: indices in `active` are distinct, so no other task writes i
-                    unsafe { out.write(i, &r) };
-                    Ok::<_, Error>(SmoothingReport {
-                        max_iterations: r.iterations,
-                        max_support: gamma_k * r.h,
-                    })
-                })
+    // the solve reads positions, velocities, weights and IDs through `p`, and
+    // a particle's own h through `out`; it writes only the six result fields
+    // of its own particle. Every particle is solved, even after one fails,
+    // and `merge` is associative and commutative, so neither the arrays
+    // written nor the outcome depend on how the threads split the work.
+    let p: &Particles<D> = parts;
+    let out = &out;
+    (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let i = index(k);
+            CANDIDATES.with(|c| {
+                // SAFETY: slot i is this task's own
+                let h0 = unsafe { *out.h.add(i) };
+                match solve_one(i, h0, p, grid, kernel, settings, reach, &mut c.borrow_mut()) {
+                    Ok(r) => {
+                        // SAFETY: indices in `active` are distinct, so no other task writes i
+                        unsafe { out.write(i, &r) };
+                        Ok(SmoothingReport {
+                            max_iterations: r.iterations,
+                            max_support: gamma_k * r.h,
+                        })
+                    }
+                    Err(e) => Err((i, e)),
+                }
             })
-            .try_reduce(SmoothingReport::default, |a, b| {
-                Ok(SmoothingReport {
-                    max_iterations: a.max_iterations.max(b.max_iterations),
-                    max_support: a.max_support.max(b.max_support),
-                })
-            })
-    };
-    match outcome {
-        Err(e) if e.kind == ErrorKind::GhostsTooNarrow => {
-            // how far the widest particle wanted to reach (within 4x the old reach)
-            let wanted = (0..n)
-                .map(|k| gamma_k * parts.h[index(k)])
-                .fold(0.0, f64::max);
-            let asked: f64 = e.message.parse().unwrap_or(2.0 * reach.0);
-            Err(Error {
-                kind: ErrorKind::GhostsTooNarrow,
-                message: format!("{}", asked.max(wanted)),
-            })
+        })
+        .reduce(|| Ok(SmoothingReport::default()), merge)
+        .map_err(|(_, e)| e)
+}
+
+/// One pass's outcome: its totals, or the failure of the particle (index) that decides it.
+type Outcome = std::result::Result<SmoothingReport, (usize, Error)>;
+
+/// Combines two parts of a pass. A request for wider ghosts wins over other
+/// failures (the rebuilt layer may cure them) and carries the largest reach
+/// asked for; among failures of one kind the lowest particle index wins.
+fn merge(a: Outcome, b: Outcome) -> Outcome {
+    match (a, b) {
+        (Ok(a), Ok(b)) => Ok(SmoothingReport {
+            max_iterations: a.max_iterations.max(b.max_iterations),
+            max_support: a.max_support.max(b.max_support),
+        }),
+        (Err(e), Ok(_)) | (Ok(_), Err(e)) => Err(e),
+        (Err(a), Err(b)) => {
+            let a_first = match (a.1.wanted_reach(), b.1.wanted_reach()) {
+                (Some(x), Some(y)) => x > y || (x == y && a.0 < b.0),
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (None, None) => a.0 < b.0,
+            };
+            Err(if a_first { a } else { b })
         }
-        r => r,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::KernelKind;
+
+    const ETA: f64 = 1.2348;
+
+    /// 40 particles 0.05 apart on a line, particle 10 moved far away, with
+    /// weights m = 1 (standard SPH's) and h guessed at the spacing.
+    fn line_with_an_outlier() -> (Particles<1>, CellGrid<1>, Kernel) {
+        let n = 40;
+        let mut x: Vec<[f64; 1]> = (0..n).map(|i| [0.05 * i as f64]).collect();
+        x[10] = [50.0];
+        let mut p = Particles::from_state(
+            x,
+            vec![[0.0]; n],
+            vec![1.0; n],
+            vec![1.0; n],
+            vec![0.05; n],
+            (0..n as u64).collect(),
+        );
+        p.weight = p.mass.clone();
+        let mut grid = CellGrid::default();
+        grid.build(&p.position, 0.1);
+        (p, grid, Kernel::new(KernelKind::CubicSpline, 1))
+    }
+
+    fn settings() -> SmoothingSettings {
+        SmoothingSettings {
+            eta: ETA,
+            tolerance: 1e-10,
+            max_iterations: 100,
+            fixed_h: false,
+        }
+    }
+
+    /// y_i = Σ_j Z_j W(r_ij, h_i) by a direct sum over every particle.
+    fn direct_y(p: &Particles<1>, k: &Kernel, i: usize) -> f64 {
+        (0..p.len())
+            .map(|j| p.weight[j] * k.w((p.position[i][0] - p.position[j][0]).abs(), p.h[i]))
+            .sum()
+    }
+
+    #[test]
+    fn solved_h_and_y_match_a_direct_sum() {
+        let (mut p, grid, k) = line_with_an_outlier();
+        // without the outlier every particle has a solution inside a small reach
+        p.position[10] = [0.5125];
+        let mut grid2 = grid.clone();
+        grid2.build(&p.position, 0.1);
+        solve(&mut p, &grid2, &k, &settings(), Reach(f64::INFINITY), None).unwrap();
+        for i in 0..p.len() {
+            let y = direct_y(&p, &k, i);
+            assert!(
+                (p.smoothed[i] / y - 1.0).abs() < 1e-13,
+                "particle {i}: y {} vs direct {y}",
+                p.smoothed[i]
+            );
+            // h = η (Z / y)^(1/D), to the solve's tolerance
+            let h = ETA * p.weight[i] / y;
+            assert!(
+                (p.h[i] / h - 1.0).abs() < 1e-9,
+                "particle {i}: h {} vs η Z/y = {h}",
+                p.h[i]
+            );
+        }
+    }
+
+    /// A particle outgrowing the reach asks for wider ghosts, and the outcome
+    /// is the same however the threads split the work: every other particle
+    /// is still solved (the pass once stopped at the first failure, so which
+    /// particles were left unsolved depended on the split).
+    #[test]
+    fn a_pass_asking_for_wider_ghosts_still_solves_every_other_particle() {
+        for threads in [1, 2] {
+            let (mut p, grid, k) = line_with_an_outlier();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let e = pool
+                .install(|| solve(&mut p, &grid, &k, &settings(), Reach(1.0), None))
+                .unwrap_err();
+            let wanted = e.wanted_reach().expect("a request for wider ghosts");
+            assert!(wanted > 1.0, "{threads} threads: asked for {wanted}");
+            for i in (0..p.len()).filter(|&i| i != 10) {
+                let h = ETA * p.weight[i] / direct_y(&p, &k, i);
+                assert!(
+                    (p.h[i] / h - 1.0).abs() < 1e-9,
+                    "{threads} threads: particle {i} left unsolved (h {} vs {h})",
+                    p.h[i]
+                );
+            }
+        }
     }
 }

@@ -19,7 +19,7 @@ pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
 
 use crate::cells::CellGrid;
 use crate::eos::EquationOfState;
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, Result};
 use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::Kernel;
@@ -88,22 +88,19 @@ impl<const D: usize> DensityPass<'_, D> {
         let mut v = [0.0; 4];
         match &outcome {
             Ok(r) => v[3] = r.max_support,
-            Err(e) if e.kind == ErrorKind::GhostsTooNarrow => {
+            Err(e) if e.wanted_reach().is_some() => {
                 v[1] = 1.0;
-                v[2] = e.message.parse().unwrap_or(0.0);
+                v[2] = e.wanted_reach().unwrap_or(0.0);
             }
             Err(_) => v[0] = 1.0,
         }
         comm.max(&mut v);
         match outcome {
-            Err(e) if e.kind != ErrorKind::GhostsTooNarrow => Err(e),
+            Err(e) if e.wanted_reach().is_none() => Err(e),
             _ if v[0] > 0.0 => Err(Error::solver(
                 "the smoothing-length solve failed on another rank (see its message)",
             )),
-            _ if v[1] > 0.0 => Err(Error {
-                kind: ErrorKind::GhostsTooNarrow,
-                message: format!("{}", v[2]),
-            }),
+            _ if v[1] > 0.0 => Err(Error::ghosts_too_narrow(v[2])),
             Ok(mut r) => {
                 r.max_support = v[3];
                 Ok(r)

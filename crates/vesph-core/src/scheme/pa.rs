@@ -19,7 +19,7 @@
 
 use super::{DensityPass, ForceForm, Scheme, VolumeReport};
 use crate::eos::EquationOfState;
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, Result};
 use crate::particles::Particles;
 
 /// How Z is obtained each step.
@@ -182,7 +182,7 @@ impl PressurePower {
             // y ← Σ_j Z_j W_ij with h_i = η (Z_i / y_i)^(1/D)   [32]
             let relaxation = self.s.relaxation;
             let r = pass.smooth().map_err(|e| {
-                if e.kind == ErrorKind::GhostsTooNarrow {
+                if e.wanted_reach().is_some() {
                     e
                 } else {
                     e.context(format!("pa iteration {it} (relaxation {relaxation:?})"))

@@ -300,10 +300,7 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
                 .fold(0.0f64, |a, &h| a.max(gamma_k * h)),
         );
         if max_support > pass.reach.0 {
-            return Err(Error {
-                kind: ErrorKind::GhostsTooNarrow,
-                message: format!("{max_support}"),
-            });
+            return Err(Error::ghosts_too_narrow(max_support));
         }
         report.max_support = max_support;
         pass.ghosts.refresh(pass.parts);
@@ -327,7 +324,10 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
             if (0..D).any(|k| self.colours.size(k) > complete[k]) {
                 return Err(Error {
                     kind: ErrorKind::GhostsTooShallow,
-                    message: format!("{:?}", &self.depth[..D]),
+                    message: format!(
+                        "colour cells of {:?} reach past the other ranks' copies",
+                        &self.depth[..D]
+                    ),
                 });
             }
             self.rows.build(pass, max_support, self.colours.shared());
