@@ -19,6 +19,9 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import signal
+import threading
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Callable, Iterator, Optional
@@ -26,6 +29,7 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from . import problems
+from .errors import EngineUnusable
 from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, load_params
 from .problems.base import Problem
 from .run import build_problem, engine_options, make_engine, problem_from_snapshot, write_engine_snapshot
@@ -151,6 +155,35 @@ def _per_particle(v, n: int, what: str) -> np.ndarray:
     if a.shape != (n,):
         raise ValueError(f"{what} must be one number or {n} numbers (one per particle), got shape {a.shape}")
     return a
+
+
+#: Simulation.run() advances about this many seconds of steps per engine call (at least one step),
+#: between which it answers Ctrl-C
+CHUNK_SECONDS = 0.05
+
+
+class _SigintFlag:
+    """Within the block, SIGINT sets ``caught`` instead of raising KeyboardInterrupt at an arbitrary
+    point; only in the main thread, and only while Python's default SIGINT handler is installed (a
+    handler of your own is left alone; KeyboardInterrupt then comes as it would have)."""
+
+    def __init__(self):
+        self.caught = False
+        self._previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.caught = True
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
 
 
 class Particles(Mapping):
@@ -350,11 +383,42 @@ class Simulation:
 
     # ------------------------------------------------------------------ stepping
 
+    @property
+    def failure(self) -> Optional[str]:
+        """None, or what failed: after a failed step the engine is left part-way through that step
+        (``steps`` counts it, some arrays are updated), and the Simulation refuses to go on."""
+        return getattr(self, "_failure", None)
+
+    def _check_usable(self, what: str) -> None:
+        if self.failure is not None:
+            raise EngineUnusable(f"{what} refused: {self.failure}; read sim.particles, sim.totals and sim.log "
+                                 "to see why, and build a new Simulation to run again")
+
+    def _engine_call(self, call, *args):
+        """An engine stepping call; an engine error marks the Simulation unusable (see `failure`)."""
+        before = self.steps
+        try:
+            return call(*args)
+        except Exception as e:  # noqa: BLE001 - re-raised; only marks the state
+            self._drain()
+            logged = self._log.get("step") or [before]
+            done = max(before, int(logged[-1]))     # the log holds completed steps only
+            self._failure = (f"step {done + 1} failed ({type(e).__name__}: {e}) and left the engine part-way "
+                             f"through it ({done} steps completed, t = {self.time:g})")
+            raise
+        finally:
+            self._drain()
+
     def step(self, dt_limit: float = math.inf) -> float:
-        """One step (of at most dt_limit); returns the step taken. The GIL is released meanwhile."""
-        dt = self.engine.step(dt_limit)
-        self._drain()
-        return dt
+        """One step (of at most dt_limit); returns the step taken. The GIL is released meanwhile.
+
+        If the step fails the engine's error is raised and the Simulation becomes unusable
+        (`failure`): later step(), run() and write_snapshot() raise vesph.errors.EngineUnusable,
+        while its arrays, totals and log can still be read."""
+        self._check_usable("step()")
+        if not dt_limit > 0:
+            raise ValueError(f"dt_limit must be a positive time, got {dt_limit!r}")
+        return self._engine_call(self.engine.step, float(dt_limit))
 
     def run(self, until: Optional[float] = None, callback: Optional[Callable] = None, every: Optional[int] = None,
             interval: Optional[float] = None, max_steps: Optional[int] = None) -> "Simulation":
@@ -365,7 +429,13 @@ class Simulation:
         end; if it returns False the run stops there. ``max_steps`` (default
         time.max_steps) bounds the steps of this call; a RuntimeError says when it
         is reached first. The GIL is released while the engine steps.
+
+        Ctrl-C (SIGINT) raises KeyboardInterrupt after the step in progress (or within about
+        CHUNK_SECONDS when steps are shorter): the engine advances a few steps per call and the
+        signal is looked at between calls, so the Simulation is left at a completed step and
+        can go on. A failed step makes it unusable, as for `step`.
         """
+        self._check_usable("run()")
         until = self.params["time.end"] if until is None else float(until)
         if every is not None and (int(every) != every or every < 1):
             raise ValueError(f"every must be a positive whole number of steps, got {every!r}")
@@ -373,31 +443,45 @@ class Simulation:
             raise ValueError(f"interval must be a positive time, got {interval!r}")
         budget = self.params["time.max_steps"] if max_steps is None else int(max_steps)
         start_steps = self.steps
+        last_callback = self.steps
         t0 = self.time
         k = 1
-        while self.time < until:
-            left = budget - (self.steps - start_steps)
-            if left <= 0:
-                raise RuntimeError(f"max_steps = {budget} reached at t = {self.time:g} before t = {until:g}")
-            target = until
-            if interval is not None:
-                while t0 + k * interval <= self.time:
-                    k += 1
-                target = min(until, t0 + k * interval)
-            chunk = left if every is None else min(left, int(every))
-            try:
-                self.engine.advance_to(target, chunk)
-            finally:
-                self._drain()
-            if callback is not None and (every is not None or interval is not None or self.time >= until):
-                if callback(self) is False:
-                    return self
+        pace = 1            # steps per engine call: grown so that a call lasts about CHUNK_SECONDS
+        with _SigintFlag() as sigint:
+            while self.time < until:
+                left = budget - (self.steps - start_steps)
+                if left <= 0:
+                    raise RuntimeError(f"max_steps = {budget} reached at t = {self.time:g} before t = {until:g}")
+                target = until
+                if interval is not None:
+                    while t0 + k * interval <= self.time:
+                        k += 1
+                    target = min(until, t0 + k * interval)
+                chunk = left if every is None else min(left, int(every) - (self.steps - last_callback))
+                chunk = max(1, min(chunk, pace))
+                before, clock = self.steps, time.perf_counter()
+                self._engine_call(self.engine.advance_to, target, chunk)
+                took, done = time.perf_counter() - clock, self.steps - before
+                if done:
+                    pace = int(min(max(1, pace * 4), max(1, CHUNK_SECONDS * done / max(took, 1e-9))))
+                if sigint.caught:
+                    raise KeyboardInterrupt(f"Simulation.run() stopped by SIGINT at step {self.steps}, "
+                                            f"t = {self.time:g}; the state is that of a completed step, "
+                                            "run() goes on from it")
+                due = self.time >= until or (every is not None and self.steps - last_callback >= every) or \
+                    (interval is not None and self.time >= target)
+                if callback is not None and due:
+                    last_callback = self.steps
+                    if callback(self) is False:
+                        return self
         return self
 
     # ------------------------------------------------------------------ output
 
     def write_snapshot(self, path) -> Path:
-        """Writes the state as a SWIFT-layout HDF5 snapshot (vesph.snapshot.write_snapshot)."""
+        """Writes the state as a SWIFT-layout HDF5 snapshot (vesph.snapshot.write_snapshot); refused
+        (EngineUnusable) after a failed step, whose state is part-way through it."""
+        self._check_usable("write_snapshot()")
         flat = self.params.as_flat_dict()
         flat["hydro.kernel"] = self.engine.kernel
         if self._from_arrays:

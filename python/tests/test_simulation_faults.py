@@ -1,0 +1,118 @@
+"""Simulation under faults (issue 16, items 13 and 14): Ctrl-C inside run() raises KeyboardInterrupt
+within a step and leaves a consistent state; a failed step marks the Simulation unusable."""
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import vesph
+from vesph.errors import EngineUnusable
+
+CTRL_C = textwrap.dedent("""
+    import sys, time, vesph
+    sim = vesph.Simulation.from_problem("sod", resolution=400, threads=1, end=1000.0)
+    sim.step()
+    print("ready", flush=True)
+    try:
+        sim.run(until=1000.0, max_steps=10**6)     # minutes of steps
+    except KeyboardInterrupt as e:
+        steps, logged = sim.steps, len(sim.log["step"])
+        sim.step()                                  # the engine goes on from a completed step
+        print("interrupted", steps, logged, sim.steps, len(sim.log["step"]), flush=True)
+        sys.exit(0)
+    print("finished", sim.steps, flush=True)
+    sys.exit(1)
+""")
+
+
+def test_ctrl_c_in_run_raises_keyboard_interrupt_within_a_step():
+    p = subprocess.Popen([sys.executable, "-c", CTRL_C], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready", p.stderr.read()
+        time.sleep(0.5)
+        sent = time.perf_counter()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    answered = time.perf_counter() - sent
+    assert p.returncode == 0, (out, err)
+    words = out.split()
+    assert words[0] == "interrupted", out
+    steps, logged, after, logged_after = map(int, words[1:5])
+    assert logged == steps and after == steps + 1 and logged_after == after   # no half step, no lost log row
+    assert answered < 5.0, f"KeyboardInterrupt took {answered:.1f} s"
+
+
+def test_a_handler_of_your_own_is_left_alone():
+    sim = vesph.Simulation.from_problem("sod", resolution=50, threads=1)
+    mine = lambda signum, frame: None   # noqa: E731
+    old = signal.signal(signal.SIGINT, mine)
+    try:
+        sim.run(until=0.01)
+        assert signal.getsignal(signal.SIGINT) is mine
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert signal.getsignal(signal.SIGINT) is old
+
+
+def test_run_in_chunks_gives_the_same_steps_and_callbacks():
+    a = vesph.Simulation.from_problem("sod", resolution=100, threads=1)
+    b = vesph.Simulation.from_problem("sod", resolution=100, threads=1)
+    a.run(until=0.1)
+    for _ in range(1000):
+        if b.time >= 0.1:
+            break
+        b.engine.advance_to(0.1, 1)
+    assert a.steps == b.steps and a.time == b.time == 0.1
+    assert np.array_equal(a.particles.positions, np.asarray(b.engine.arrays()["positions"]))
+    seen = []
+    c = vesph.Simulation.from_problem("sod", resolution=100, threads=1)
+    c.run(until=0.1, callback=lambda s: seen.append(s.steps), every=7)
+    assert seen[:-1] == list(range(7, 7 * len(seen[:-1]) + 1, 7)) and seen[-1] == c.steps == a.steps
+
+
+def failing_volume_sedov():
+    # the volume scheme with the cubic default fails on the 2-D blast at step 39 (V < 0 for 4 particles)
+    return vesph.Simulation.from_problem("sedov", dim=2, resolution=16, scheme="volume", threads=1)
+
+
+@pytest.mark.parametrize("how", ["run", "step"])
+def test_a_failed_step_makes_the_simulation_unusable(how, tmp_path):
+    sim = failing_volume_sedov()
+    with pytest.raises(RuntimeError, match="step 39"):
+        if how == "run":
+            sim.run(until=1.0)
+        else:
+            for _ in range(1000):
+                sim.step()
+    assert sim.failure is not None and "step 39 failed" in sim.failure and "38 steps completed" in sim.failure
+    # the diagnostics can still be read
+    assert len(sim.log["step"]) == 38 and sim.log["step"][-1] == 38
+    assert np.sum(sim.particles.volumes <= 0) > 0
+    assert np.isfinite(sim.totals["energy"])
+    # ... and everything that would go on from the half-updated state is refused, naming the failure
+    for call in (sim.step, sim.run, lambda: sim.write_snapshot(tmp_path / "s.hdf5")):
+        with pytest.raises(EngineUnusable, match=r"refused: step 39 failed .*38 steps completed"):
+            call()
+    assert not (tmp_path / "s.hdf5").exists()
+
+
+def test_engine_unusable_is_a_runtime_error():
+    assert issubclass(EngineUnusable, RuntimeError)
+
+
+def test_a_bad_dt_limit_is_a_value_error_and_harmless():
+    sim = vesph.Simulation.from_problem("sod", resolution=50, threads=1)
+    with pytest.raises(ValueError, match="dt_limit"):
+        sim.step(dt_limit=-1.0)
+    assert sim.failure is None
+    sim.step()
+    assert sim.steps == 1
