@@ -120,11 +120,14 @@ def test_exit_statuses_by_exception():
 
 
 def test_warnings_are_one_line(tmp_path):
+    from vesph.params import available_cores
+
+    n = available_cores() + 1      # one thread too many (should the cap ever go, no more than that start)
     r = vesph_cli("run", "sod", "--set", "problem.resolution=20", "--set", "time.end=0.01", "--set",
-                  "run.threads=100000", "--set", "output.plot=false", "--quiet", "--out", str(tmp_path / "o"))
+                  f"run.threads={n}", "--set", "output.plot=false", "--quiet", "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
     warning = [l for l in r.stderr.splitlines() if "run.threads" in l]
-    assert warning and warning[0].startswith("vesph: warning: run.threads = 100000")
+    assert warning and warning[0].startswith(f"vesph: warning: run.threads = {n} is more than")
     assert "warnings.warn" not in r.stderr
 
 
