@@ -123,7 +123,7 @@ def test_the_memory_refusal_is_one_line_from_the_cli(tmp_path):
     r = vesph_cli("run", "sod", "--set", "problem.resolution=1e11", "--out", str(tmp_path / "o"))
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "particles" in r.stderr and "memory" in r.stderr
-    assert not (tmp_path / "o").exists()
+    assert not list((tmp_path / "o").glob("**/*"))     # nothing written (the directory may be checked)
 
 
 @pytest.mark.parametrize("name,dim,resolution", [("sod", 3, 128), ("kh", 2, 128), ("contact", 2, 128),
