@@ -19,6 +19,8 @@ from typing import Callable, Optional, Sequence
 import h5py
 import numpy as np
 
+from .atomic import hdf5_file
+
 
 def rank_file(path, rank: int) -> Path:
     """The file of rank `rank`'s particles behind the master file `path`."""
@@ -33,9 +35,8 @@ def write_master(path, counts: Sequence[int], group: str,
     rank 0's file, `group`'s datasets virtual over all ranks, then `adjust(file, total)`.
     Atomic: written to a temporary name, fsynced and renamed."""
     path = Path(path)
-    tmp = path.with_name("." + path.name + ".tmp")
     total = int(sum(counts))
-    with h5py.File(rank_file(path, 0), "r") as first, h5py.File(tmp, "w") as f:
+    with h5py.File(rank_file(path, 0), "r") as first, hdf5_file(path) as f:
         for name in first:
             if name != group:
                 first.copy(first[name], f, name=name)
@@ -58,9 +59,6 @@ def write_master(path, counts: Sequence[int], group: str,
                 v.attrs[k] = a
         if adjust is not None:
             adjust(f, total)
-        f.flush()
-        os.fsync(f.id.get_vfd_handle())
-    os.replace(tmp, path)
     return path
 
 

@@ -56,6 +56,7 @@ import numpy as np
 from . import __version__
 from .errors import InputError
 from .distributed import check_sources, rank_file, write_set  # noqa: F401 (rank_file: part of the API)
+from .atomic import hdf5_file, output_error
 
 #: the Header's "Snapshot date": fixed, so that restarts reproduce snapshots bit for bit
 SNAPSHOT_DATE = "00:00:00 1970-01-01 UTC"
@@ -193,8 +194,10 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
     one rank's file of a distributed snapshot (default: this file is the whole).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name("." + path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise output_error(path, e) from None
     params = dict(params or {})
     order = np.argsort(arrays["ids"], kind="stable")
     n = len(order)
@@ -205,7 +208,7 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
     box[:dim] = box_hi - box_lo
     offset = np.pad(box_lo, (0, 3 - dim))
     unit_values = {k: 1.0 for k in UNIT_NAMES}
-    with h5py.File(tmp, "w") as f:
+    with hdf5_file(path) as f:
         h = f.create_group("Header")
         h.attrs["Time"] = np.array([float(time)])
         h.attrs["Dimension"] = np.array([int(dim)], dtype=np.int32)
@@ -267,9 +270,6 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
             exps, desc = units[name]
             for k, v in _unit_attributes(exps, unit_values, desc).items():
                 ds.attrs[k] = v
-        f.flush()
-        os.fsync(f.id.get_vfd_handle())
-    os.replace(tmp, path)
     return path
 
 
@@ -435,6 +435,10 @@ def _read(f: h5py.File) -> dict:
         if key in out and len(out[key]) != n:
             raise ValueError(f"PartType0/{FIELDS[key]}: lengths differ ({len(out[key])} {key} for "
                              f"{n} particles)")
+    for name in ("NumPart_ThisFile", "NumPart_Total"):
+        count = _gas_count(h, name)
+        if count is not None and count != n:
+            raise ValueError(f"Header/{name} gives {count} gas particles, but PartType0 holds {n}")
     entropy = np.asarray(h.get("Flag_Entropy_ICs", 0)).reshape(-1)
     if entropy.size and entropy.dtype.kind in "biuf" and entropy[0] != 0 and "internal_energies" in out:
         raise ValueError("Header/Flag_Entropy_ICs is set: the file holds entropies, "
@@ -442,6 +446,22 @@ def _read(f: h5py.File) -> dict:
     if np.any(offset != 0.0):
         out["positions"] = _unshift(out["positions"], offset, box[:dim], periodic)
     return out
+
+
+def _gas_count(h, name: str):
+    """The Header's count of gas particles (type 0) in `name`, with NumPart_Total_HighWord for the total;
+    None when the Header has no such count."""
+    if name not in h:
+        return None
+    a = np.asarray(h[name]).reshape(-1)
+    if not a.size or a.dtype.kind not in "iu":
+        return None
+    count = int(a[0])
+    if name == "NumPart_Total" and "NumPart_Total_HighWord" in h:
+        high = np.asarray(h["NumPart_Total_HighWord"]).reshape(-1)
+        if high.size and high.dtype.kind in "iu":
+            count += int(high[0]) << 32
+    return count
 
 
 def _text(v) -> str:
