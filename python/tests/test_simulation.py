@@ -130,7 +130,8 @@ def test_from_parameters_file_problem_and_snapshot(tmp_path):
     assert s["time"] == 0.01 and s["scheme"] == "ssph" and s["params"]["problem.name"] == "sod"
     np.testing.assert_allclose(s["positions"], sim.particles.positions[np.argsort(sim.particles.ids)], atol=1e-15)
     again = vesph.Simulation.from_snapshot(path, gamma=1.4)
-    assert len(again) == len(sim) and again.time == 0.0
+    assert len(again) == len(sim) and again.time == 0.01   # a restart goes on at the snapshot's time
+    assert again.scheme == "ssph"                             # and with its physics
     assert vesph.Simulation.from_parameters(sim.params).params == sim.params
     with pytest.raises(ParameterError, match="no-such"):
         vesph.Simulation.from_parameters("no-such.yml")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import warnings
 from pathlib import Path
@@ -20,7 +21,8 @@ SCHEME_ABOUT = {
 }
 
 
-def _params_for(target: str, args):
+def _overrides(args) -> list:
+    """The command line's parameter overrides: --set, then --dim, --scheme and --out."""
     overrides = list(args.set or [])
     if args.dim is not None:
         overrides.append(f"problem.dim={args.dim}")
@@ -28,7 +30,31 @@ def _params_for(target: str, args):
         overrides.append(f"scheme.name={args.scheme}")
     if args.out is not None:
         overrides.append(f"output.dir={args.out}")
+    return overrides
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(8) == b"\x89HDF\r\n\x1a\n"
+    except OSError:
+        return False
+
+
+def _params_for(target: str, args):
+    overrides = _overrides(args)
     path = Path(target)
+    if path.is_file() and _is_hdf5(path):
+        # initial conditions (or a snapshot to restart from) given in place of a parameter file: run them
+        # with the time and output settings the snapshot recorded, and its physics (run.restart_params)
+        from .params import SCHEMA
+        from .run import recorded_params
+
+        rec = recorded_params(path)
+        defaults = {k: v for k, v in rec.items() if k.partition(".")[0] in ("time", "output")
+                    and k.partition(".")[2] in SCHEMA[k.partition(".")[0]] and k != "output.dir"}
+        return load_params(overrides=[f"initial_conditions.file={json.dumps(str(path))}"] + overrides,
+                           problem_defaults=defaults)
     if target.endswith((".yml", ".yaml")) or path.is_file():
         if not path.is_file():
             raise ParameterError(f"parameter file {target} does not exist")
@@ -43,6 +69,29 @@ def _params_for(target: str, args):
     return load_params(overrides=overrides, problem_defaults=defaults)
 
 
+def _resume_params(ck: dict, args):
+    """The parameters of a resumed run: the checkpoint's, with what the command line (and TARGET, when
+    it is a parameter file) sets explicitly; run.merge_resume_params refuses changes to the physics."""
+    from .run import merge_resume_params
+
+    where = f"--resume {ck['path']}"
+    sets = _overrides(args)
+    explicit = [o.partition("=")[0].strip() for o in sets]
+    target = args.target
+    if target is None or (target in problems.GENERATORS and not Path(target).is_file()):
+        old_name = load_params(text=ck["params_yaml"])["problem.name"] or ck["problem"]
+        if target is not None and target != old_name:
+            raise InputError(f"{where}: the checkpoint is of a {old_name} run, not {target}; "
+                             f"leave the target out to resume it")
+        new = load_params(text=ck["params_yaml"], overrides=sets)
+    elif Path(target).is_file() and not _is_hdf5(Path(target)):
+        new = _params_for(target, args)
+        explicit += list(new.origin)
+    else:
+        raise InputError(f"{where}: with --resume, give no target, the run's problem or its FILE.yml, not {target}")
+    return merge_resume_params(load_params(text=ck["params_yaml"]), new, explicit, where)
+
+
 def cmd_run(args) -> int:
     from .run import run
 
@@ -51,11 +100,18 @@ def cmd_run(args) -> int:
     if args.checkpoint_minutes is not None:
         args.set = list(args.set or []) + [f"output.checkpoint_minutes={args.checkpoint_minutes}"]
     if args.resume:
-        result = run(None, resume=args.resume, quiet=args.quiet)
-        params = load_params(text=(Path(args.resume) / "parameters_used.yml").read_text())
+        from .checkpoint import find_checkpoint
+
+        ck = find_checkpoint(args.resume)
+        params = _resume_params(ck, args)
+        result = run(params, resume=ck, out_dir=args.out, quiet=args.quiet, overwrite=args.overwrite)
     else:
+        if args.target is None:
+            raise InputError("vesph run: give a problem, a FILE.yml or an HDF5 initial-conditions file "
+                             "(or --resume DIR)")
         params = _params_for(args.target, args)
-        result = run(params, quiet=args.quiet)
+        result = run(params, quiet=args.quiet, overwrite=args.overwrite)
+    params = result.params
     from .parallel import SIZE, is_root
 
     if not is_root():
@@ -86,7 +142,7 @@ def cmd_compare(args) -> int:
         a = argparse.Namespace(set=list(args.set or []) + sets + ["output.plot=false"], dim=args.dim, scheme=None,
                                out=str(out / label.replace(":", "-")))
         params = _params_for(args.problem, a)
-        r = run(params, quiet=True)
+        r = run(params, quiet=True, overwrite=True)   # compare owns its sub-directories
         problem = r.problem
         runs[label] = r.arrays
         table[label] = {"l1": r.l1, "steps": r.steps, "seconds": r.wall_seconds, "energy_drift": r.energy_drift}
@@ -206,7 +262,8 @@ def main(argv=None) -> int:
     ls = sub.add_parser("list", help="list the built-in problems and the schemes")
     ls.set_defaults(func=cmd_list)
     r = sub.add_parser("run", help="run a built-in problem or a parameter file")
-    r.add_argument("target", help=f"a problem ({', '.join(problems.names())}) or a FILE.yml")
+    r.add_argument("target", nargs="?", help=f"a problem ({', '.join(problems.names())}), a FILE.yml, or an HDF5 "
+                   "snapshot or initial-conditions file (run from its time with its physics); optional with --resume")
     r.add_argument("--dim", type=int, help="number of dimensions (problem.dim)")
     r.add_argument("--scheme", help="scheme name, short for --set scheme.name=S")
     r.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a parameter")
@@ -214,7 +271,11 @@ def main(argv=None) -> int:
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--checkpoint-every", type=int, metavar="STEPS", help="checkpoint every STEPS steps")
     r.add_argument("--checkpoint-minutes", type=float, metavar="M", help="checkpoint every M minutes")
-    r.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its newest checkpoint")
+    r.add_argument("--resume", metavar="DIR|FILE", help="continue the run in DIR from its newest readable "
+                   "checkpoint, or from the checkpoint FILE; output.*, time.end, time.max_steps and run.threads "
+                   "may change, the physics may not")
+    r.add_argument("--overwrite", action="store_true", help="replace an earlier run's output in the output "
+                   "directory (removed once the new run has started)")
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("compare", help="run a problem with several schemes; one table and one figure")
     c.add_argument("problem", help=f"a problem ({', '.join(problems.names())}) or a FILE.yml")

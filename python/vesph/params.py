@@ -304,8 +304,11 @@ def _coerce(dotted: str, k: Key, v: Any, where: str, raw: Optional[str]) -> Any:
 class Params:
     """Validated parameters. Look up with ``p["hydro.gamma"]``; no attribute access to keys."""
 
-    def __init__(self, values: Dict[str, Any]):
+    def __init__(self, values: Dict[str, Any], origin: Optional[Dict[str, str]] = None):
         self._values = dict(values)
+        #: the keys set explicitly (by a file, a text or an override, not by a default), each with
+        #: where it was set ("FILE:LINE", "--set ..."); what a restart may not silently replace
+        self.origin: Dict[str, str] = dict(origin or {})
 
     def __getitem__(self, dotted: str) -> Any:
         try:
@@ -358,6 +361,8 @@ def load_params(path=None, text=None, overrides=(), problem_defaults=None) -> Pa
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ParameterError(f"{path}: cannot read parameter file: {e.strerror or e}") from None
+        except UnicodeDecodeError as e:
+            raise ParameterError(f"{path}: not a YAML parameter file (byte {e.start} is not UTF-8 text)") from None
         entries += _file_entries(text, str(path))
     elif text is not None:
         entries += _file_entries(text, "<string>")
@@ -382,9 +387,12 @@ def load_params(path=None, text=None, overrides=(), problem_defaults=None) -> Pa
             scheme = _coerce(dotted, name_key, v, vwhere, raw)
     values: Dict[str, Any] = {f"{s}.{k}": key.default for s, keys in SCHEMA.items() for k, key in keys.items()}
     values.update({f"scheme.{k}": key.default for k, key in SCHEME_KEYS[scheme].items()})
+    origin = {}
     for dotted, v, kwhere, vwhere, raw in entries:
         values[dotted] = _coerce(dotted, _lookup(dotted, kwhere, scheme), v, vwhere, raw)
-    return Params(values)
+        if kwhere != "problem defaults":
+            origin[dotted] = kwhere
+    return Params(values, origin)
 
 
 def _fmt(v: Any) -> str:

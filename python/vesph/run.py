@@ -16,6 +16,8 @@ import numpy as np
 
 from . import problems
 from .analysis import profile_l1, tube_fields
+from .atomic import append_text, write_text
+from .errors import InputError, MaxStepsReached
 from .params import Params, capped_threads
 from .problems.base import Problem
 from .snapshot import read_snapshot, snapshot_path, write_distributed_snapshot, write_snapshot
@@ -79,8 +81,9 @@ def make_engine(problem: Problem, params: Params):
     for name, a in (("positions", pos), ("velocities", vel)):
         if a.ndim != 2 or a.shape[1] != d:
             raise ValueError(f"{name} must have shape (N, {d}), got {a.shape}")
+    _check_distinct_positions(pos)
     h = None if problem.smoothing_lengths is None else _as_array("smoothing lengths", problem.smoothing_lengths)
-    return _engine_module().Engine(
+    engine = _engine_module().Engine(
         d, pos, vel,
         _as_array("masses", problem.masses).reshape(-1),
         _as_array("internal energies", problem.internal_energies).reshape(-1),
@@ -88,6 +91,27 @@ def make_engine(problem: Problem, params: Params):
         [bool(v) for v in problem.periodic],
         h=h, **engine_options(params, d),
     )
+    if problem.time:
+        # a restart from a snapshot: the clock starts at the snapshot's time
+        state = dict(engine.state())
+        state["time"] = float(problem.time)
+        engine.load_state(state)
+    return engine
+
+
+def _check_distinct_positions(pos: np.ndarray) -> None:
+    """InputError naming two particles at one position (their smoothing lengths have no solution)."""
+    if len(pos) < 2 or not np.all(np.isfinite(pos)):
+        return                            # non-finite positions are the engine's to name
+    order = np.lexsort(pos.T[::-1])
+    s = pos[order]
+    same = np.flatnonzero(np.all(s[1:] == s[:-1], axis=1))
+    if same.size:
+        i, j = sorted((int(order[same[0]]), int(order[same[0] + 1])))
+        at = ", ".join(repr(float(x)) for x in pos[i])
+        more = f" ({same.size} such pairs)" if same.size > 1 else ""
+        raise InputError(f"particles {i} and {j} have the same position ({at}){more}: two particles at one "
+                         "point make the smoothing lengths and densities undefined; remove the duplicates")
 
 
 def root_of(engine) -> bool:
@@ -117,20 +141,102 @@ def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: 
 
 
 def problem_from_snapshot(path, params: Params) -> Problem:
-    """Initial conditions from an HDF5 file in the SWIFT/GADGET layout."""
+    """Initial conditions from an HDF5 file in the SWIFT/GADGET layout, at the file's time
+    (Header/Time; the engine starts there). Take the snapshot's recorded physics over first
+    with :func:`restart_params`."""
     try:
         s = read_snapshot(path)
     except (OSError, KeyError) as e:
-        raise ValueError(f"initial_conditions.file {path}: cannot read it as a SWIFT/GADGET snapshot ({e})") from None
+        raise InputError(f"initial_conditions.file {path}: cannot read it as a SWIFT/GADGET snapshot ({e})") from None
     for need in ("positions", "velocities", "masses", "internal_energies"):
         if need not in s:
-            raise ValueError(f"initial_conditions.file {path}: PartType0 lacks {need}")
+            raise InputError(f"initial_conditions.file {path}: PartType0 lacks {need}")
+    if "ids" in s:
+        ids, counts = np.unique(np.asarray(s["ids"]), return_counts=True)
+        if np.any(counts > 1):
+            first = int(np.argmax(counts > 1))
+            raise InputError(f"initial_conditions.file {path}: PartType0/ParticleIDs are not unique: ID {ids[first]} "
+                             f"appears {counts[first]} times ({int(np.sum(counts > 1))} IDs repeated)")
     return Problem(
         name=Path(path).stem, dim=s["dim"], positions=s["positions"], velocities=s["velocities"],
         masses=s["masses"], internal_energies=s["internal_energies"], box_lo=s["box_lo"],
         box_hi=s["box_hi"], periodic=s["periodic"], gamma=params["hydro.gamma"],
-        smoothing_lengths=s.get("smoothing_lengths"),
+        smoothing_lengths=s.get("smoothing_lengths"), time=float(s.get("time", 0.0)),
     )
+
+
+#: the sections of a snapshot's recorded parameters (/Parameters) that a restart from it takes over
+RESTART_SECTIONS = ("scheme", "hydro", "viscosity")
+
+
+def recorded_params(path) -> dict:
+    """The parameters a vesph snapshot recorded in /Parameters, {dotted: value} ({} for files
+    without them, such as GADGET/SWIFT initial conditions)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            g = f.get("Parameters")
+            attrs = dict(g.attrs) if isinstance(g, h5py.Group) else {}
+    except OSError as e:
+        raise InputError(f"{path}: not an HDF5 file ({e})") from None
+    out = {}
+    for k, v in attrs.items():
+        if isinstance(v, (bytes, np.bytes_)):
+            v = v.decode("utf-8", "replace")
+        elif isinstance(v, np.generic):
+            v = v.item()
+        elif isinstance(v, np.ndarray):
+            continue                      # not one of the scalars write_snapshot records
+        out[str(k)] = None if v == "null" else v
+    return out
+
+
+def restart_params(params: Params) -> Params:
+    """With initial_conditions.file a vesph snapshot, `params` with the snapshot's recorded physics
+    (scheme.*, hydro.*, viscosity.*) taken over; a key set explicitly (params.origin) to another
+    value is an InputError naming the key, where it was set and both values."""
+    from .params import SCHEMA, SCHEME_KEYS, load_params
+
+    path = params["initial_conditions.file"]
+    if not path:
+        return params
+    if not Path(path).is_file():
+        raise InputError(f"initial_conditions.file {path}: no such file")
+    rec = {k: v for k, v in recorded_params(path).items() if k.partition(".")[0] in RESTART_SECTIONS}
+    scheme = rec.get("scheme.name")
+    if scheme not in SCHEME_KEYS:
+        return params                     # no recorded run (plain initial conditions)
+
+    def known(k):
+        sec, _, key = k.partition(".")
+        return key in SCHEMA[sec] or (sec == "scheme" and key in SCHEME_KEYS[scheme])
+
+    rec = {k: v for k, v in rec.items() if known(k)}
+    for k, where in params.origin.items():
+        if k.partition(".")[0] not in RESTART_SECTIONS:
+            continue
+        if k == "hydro.kernel" and params[k] == "auto":
+            continue                      # the scheme's default kernel: the snapshot's is taken
+        if k not in rec and not k.startswith("scheme."):
+            continue                      # not recorded: nothing to conflict with
+        mine, theirs = params[k], rec.get(k, "(no such key in its scheme)")
+        if mine != theirs:
+            raise InputError(f"{where}: {k} = {mine!r} conflicts with initial_conditions.file {path}, "
+                             f"a snapshot of a run with {k} = {theirs!r} (leave {k} out to take the snapshot's)")
+    values = {k: v for k, v in params.as_flat_dict().items() if not k.startswith("scheme.")}
+    values.update(rec)
+    merged = load_params(text=Params(values).to_yaml())
+    return Params(merged.as_flat_dict(), params.origin)
+
+
+def snapshot_index_after(t: float, t_end: float, n_out: int) -> int:
+    """The first snapshot k of the schedule t_end k / n_out (k = 1 .. n_out) later than `t`;
+    n_out + 1 when there is none."""
+    for k in range(1, n_out + 1):
+        if t_end * k / n_out > t:
+            return k
+    return n_out + 1
 
 
 def build_problem(params: Params) -> Problem:
@@ -154,13 +260,15 @@ class StepLog:
         self.path, self.e0, self.enabled = path, e0, enabled
         if not enabled:
             return
+        header = ",".join(self.COLUMNS) + "\n"
         if resume_step is not None and path.exists():
-            # drop the rows of steps taken after the checkpoint we resume from
+            # drop the rows of steps taken after the checkpoint we resume from (and a row cut short)
             lines = path.read_text().splitlines(keepends=True)
-            kept = lines[:1] + [l for l in lines[1:] if int(l.split(",", 1)[0]) <= resume_step]
-            path.write_text("".join(kept))
+            kept = [header] + [l for l in lines[1:] if l.endswith("\n") and l.count(",") == len(self.COLUMNS) - 1
+                               and l.split(",", 1)[0].isdigit() and int(l.split(",", 1)[0]) <= resume_step]
+            write_text(path, "".join(kept))
         else:
-            path.write_text(",".join(self.COLUMNS) + "\n")
+            write_text(path, header)
 
     def append(self, rows: dict) -> None:
         if not self.enabled:
@@ -170,9 +278,8 @@ class StepLog:
             return
         rows = dict(rows)
         rows["energy_drift"] = [(e - self.e0) / abs(self.e0) for e in rows["energy"]]
-        with open(self.path, "a") as f:
-            for k in range(n):
-                f.write(",".join(repr(rows[c][k]) if c in rows else "0" for c in self.COLUMNS) + "\n")
+        append_text(self.path, "".join(",".join(repr(rows[c][k]) if c in rows else "0" for c in self.COLUMNS) + "\n"
+                                       for k in range(n)))
 
 
 @dataclass
@@ -187,6 +294,8 @@ class RunResult:
     l1: Optional[dict] = None
     totals: Optional[dict] = None
     energy_drift: float = 0.0
+    #: the parameters the run ran under (on resume: the checkpoint's, with the changes allowed)
+    params: Optional[Params] = None
 
 
 class RunInterrupted(Exception):
@@ -257,13 +366,146 @@ def print_log_lines(rows: dict, every: int, e0: float, progress: Optional[Progre
               f"drift {drift:+.3e}  h iterations {rows['h_iterations'][k]}  solver iterations "
               f"{rows['solver_iterations'][k]} (residual {rows['solver_residual'][k]:.2e})", flush=True)
 
-def resume_state(out):
-    """(params, problem, engine, next snapshot, e0) from the newest checkpoint under `out`."""
-    from .checkpoint import latest_checkpoint, read_checkpoint
+
+# ------------------------------------------------------------------ output directories
+
+#: the files a run writes into its output directory besides snapshots, checkpoints and its figure
+RUN_FILES = ("parameters_used.yml", "steps.csv", "errors.json")
+
+
+def _earlier_run_name(out: Path) -> Optional[str]:
+    """The problem of the run whose parameters_used.yml is in `out` (its figure is NAME.png)."""
+    import yaml
+
+    try:
+        d = yaml.safe_load((out / "parameters_used.yml").read_text(encoding="utf-8")) or {}
+        name = (d.get("problem") or {}).get("name")
+        ic = (d.get("initial_conditions") or {}).get("file")
+    except Exception:  # noqa: BLE001 - a damaged file only loses the figure's name
+        return None
+    return str(name) if name else (Path(str(ic)).stem if ic else None)
+
+
+def earlier_outputs(out) -> list:
+    """The files of an earlier run in `out`: snapshots (with their rank files and plots), checkpoints,
+    parameters_used.yml, steps.csv, errors.json and the run's figure; [] when there are none."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    found = [out / n for n in RUN_FILES if (out / n).is_file()]
+    found += sorted(out.glob("snapshot_*")) + sorted(out.glob(".snapshot_*.tmp"))
+    ck = out / "checkpoints"
+    if ck.is_dir():
+        found += sorted(ck.glob("checkpoint_*")) + sorted(ck.glob(".checkpoint_*.tmp"))
+    if found:
+        name = _earlier_run_name(out)
+        if name and (out / f"{name}.png").is_file():
+            found.append(out / f"{name}.png")
+        found += sorted(out.glob("movie_*.gif"))
+    return [p for p in found if p.is_file()]
+
+
+def _describe(out: Path, files: list) -> str:
+    name = _earlier_run_name(out)
+    snaps = sum(1 for p in files if p.suffix == ".hdf5" and p.name.startswith("snapshot_") and p.stem.count(".") == 0)
+    cks = sum(1 for p in files if p.parent.name == "checkpoints" and p.stem.count(".") == 0
+              and p.name.startswith("checkpoint_"))
+    what = [f"{snaps} snapshot{'s' * (snaps != 1)}"] + ([f"{cks} checkpoint{'s' * (cks != 1)}"] if cks else [])
+    return (f"{name}: " if name else "") + ", ".join(what)
+
+
+def claim_output_dir(out, overwrite: bool) -> dict:
+    """Checks `out` before a run: an InputError if it holds an earlier run's output and not
+    `overwrite`, an OutputError if it cannot be written. Returns the earlier files to remove
+    (with their identities) once the new run has started; see :func:`remove_earlier_outputs`."""
+    from .atomic import check_writable
+
+    out = Path(out)
+    found = earlier_outputs(out)
+    if found and not overwrite:
+        raise InputError(f"output directory {out} holds an earlier run's output ({_describe(out, found)}); "
+                         f"give --overwrite to replace it, another --out, or --resume {out} to continue it")
+    check_writable(out)
+    return {p: _identity(p) for p in found}
+
+
+def _identity(p: Path):
+    try:
+        st = p.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def remove_earlier_outputs(earlier: dict) -> None:
+    """Removes the earlier run's files that the new run has not rewritten since."""
+    from .errors import OutputError
+
+    for p, ident in earlier.items():
+        if ident is not None and _identity(p) == ident:
+            try:
+                p.unlink()
+            except FileNotFoundError:
+                pass
+            except OSError as e:
+                raise OutputError(f"cannot remove {p} of the earlier run: {e.strerror or e}") from None
+
+
+# ------------------------------------------------------------------ resuming
+
+#: what a resumed run may change: where and how often it writes, how far and on how many threads it runs
+RESUME_CHANGEABLE = ("output.*", "time.end", "time.max_steps", "run.threads")
+
+
+def changeable_on_resume(key: str) -> bool:
+    return key.startswith("output.") or key in RESUME_CHANGEABLE
+
+
+def check_resume_params(old: Params, new: Params, where: str) -> None:
+    """InputError naming the first key, other than those of RESUME_CHANGEABLE, whose value in `new`
+    differs from the checkpoint's `old`: the physics of a run cannot change part-way."""
+    a, b = old.as_flat_dict(), new.as_flat_dict()
+    for k in list(a) + [k for k in b if k not in a]:
+        if changeable_on_resume(k) or a.get(k, "(unset)") == b.get(k, "(unset)"):
+            continue
+        set_at = new.origin.get(k)
+        raise InputError(f"{where}: {k} cannot change on resume{f' ({set_at})' if set_at else ''}: the run has "
+                         f"{a.get(k, '(unset)')!r}, now {b.get(k, '(unset)')!r}; only "
+                         f"{', '.join(RESUME_CHANGEABLE)} can")
+    if b["time.end"] <= 0:
+        raise InputError(f"{where}: time.end must be positive")
+
+
+def merge_resume_params(old: Params, new: Params, explicit, where: str) -> Params:
+    """The checkpoint's parameters `old` with the keys in `explicit` taken from `new` (the parameters
+    as given now); a change other than those of RESUME_CHANGEABLE is an InputError. A later
+    time.end without a new output.snapshots keeps the spacing of the snapshots."""
+    values = old.as_flat_dict()
+    explicit = [k for k in explicit if k in new]
+    for k in explicit:
+        values[k] = new[k]
+    if "time.end" in explicit and "output.snapshots" not in explicit and new["time.end"] != old["time.end"]:
+        spacing = old["time.end"] / old["output.snapshots"]
+        values["output.snapshots"] = max(1, int(round(new["time.end"] / spacing)))
+    merged = Params(values, {**old.origin, **{k: new.origin.get(k, where) for k in explicit}})
+    check_resume_params(old, merged, where)
+    return merged
+
+
+def resume_state(out, params: Optional[Params] = None):
+    """(params, problem, engine, next snapshot, e0) from a checkpoint: `out` is a run's output
+    directory (its newest readable checkpoint), a checkpoint file, or what
+    :func:`vesph.checkpoint.find_checkpoint` returned. With `params` (the checkpoint's with only
+    RESUME_CHANGEABLE keys changed) the run goes on under those."""
+    from .checkpoint import find_checkpoint
     from .params import load_params
 
-    ck = read_checkpoint(latest_checkpoint(out))
-    params = load_params(text=ck["params_yaml"])
+    ck = out if isinstance(out, dict) else find_checkpoint(out)
+    old = load_params(text=ck["params_yaml"])
+    if params is None:
+        params = old
+    else:
+        check_resume_params(old, params, f"--resume {ck['path']}")
     st = ck["state"]
     exact = None
     if ck["problem"] in problems.GENERATORS and params["problem.name"] == ck["problem"]:
@@ -274,32 +516,58 @@ def resume_state(out):
                       smoothing_lengths=st["h"], exact=exact)
     engine = make_engine(problem, params)
     engine.load_state(st)
-    return params, problem, engine, ck["next_snapshot"], ck["e0"]
+    first = ck["next_snapshot"]
+    if (params["time.end"], params["output.snapshots"]) != (old["time.end"], old["output.snapshots"]):
+        if params["time.end"] < engine.time:
+            raise InputError(f"--resume {ck['path']}: time.end = {params['time.end']:g} is before the "
+                             f"checkpoint's t = {engine.time:g}")
+        first = snapshot_index_after(engine.time, params["time.end"], params["output.snapshots"])
+    return params, problem, engine, first, ck["e0"]
 
 
 def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=None, quiet: bool = False,
-        plot: Optional[bool] = None, resume=None) -> RunResult:
+        plot: Optional[bool] = None, resume=None, overwrite: bool = False) -> RunResult:
     """Runs to time.end, writing snapshots; returns the final state and errors.
 
-    Everything is validated (the engine is built) before anything is written.
-    With `resume` (a run's output directory), continues from its newest
-    checkpoint; the snapshots then equal those of a run never stopped.
-    """
-    from .checkpoint import write_checkpoint
+    Everything is validated (the engine is built, the output directory written to)
+    before anything is written. An output directory that holds an earlier run's
+    output is refused (InputError) unless `overwrite`; its files are removed only
+    once the new run has started (snapshot 0 written). With initial_conditions.file
+    a vesph snapshot, the run starts at its time with its physics (restart_params).
 
+    With `resume` (a run's output directory, a checkpoint file, or what
+    :func:`vesph.checkpoint.find_checkpoint` returned), continues from that
+    checkpoint; the snapshots then equal those of a run never stopped. `params`,
+    if given, may differ from the checkpoint's only in RESUME_CHANGEABLE keys;
+    the output goes to `out_dir`, by default the checkpoint's run directory.
+    Reaching time.max_steps writes a checkpoint and raises MaxStepsReached.
+    """
+    from .atomic import check_writable
+    from .checkpoint import find_checkpoint, write_checkpoint
+
+    earlier, moved = {}, False
     if resume is not None:
-        params, problem, engine, first, e0 = resume_state(resume)
-        out = Path(resume)
+        ck = resume if isinstance(resume, dict) else find_checkpoint(resume)
+        run_dir = Path(ck["run_dir"])
+        out = Path(out_dir) if out_dir is not None else run_dir
+        moved = out.resolve() != run_dir.resolve()
+        earlier = claim_output_dir(out, overwrite) if moved else {}
+        check_writable(out)
+        params, problem, engine, first, e0 = resume_state(ck, params)
+        if params["output.dir"] != str(out):
+            params = Params(dict(params.as_flat_dict(), **{"output.dir": str(out)}), params.origin)
     else:
-        problem = problem or build_problem(params)
-        engine = make_engine(problem, params)
         out = Path(out_dir or params["output.dir"])
-        if root_of(engine):
-            out.mkdir(parents=True, exist_ok=True)
-            for stale in list(out.glob("snapshot_*.hdf5")) + list((out / "checkpoints").glob("checkpoint_*.hdf5")):
-                stale.unlink()
-            (out / "parameters_used.yml").write_text(params.to_yaml())
-        first, e0 = 1, engine.totals()["energy"]
+        earlier = claim_output_dir(out, overwrite)
+        if problem is None:
+            params = restart_params(params)
+            problem = build_problem(params)
+        engine = make_engine(problem, params)
+        e0 = engine.totals()["energy"]
+        first = snapshot_index_after(engine.time, params["time.end"], params["output.snapshots"])
+        if engine.time > 0 and first > params["output.snapshots"]:
+            raise InputError(f"initial_conditions.file {params['initial_conditions.file']} is at t = {engine.time:g}, "
+                             f"not before time.end = {params['time.end']:g}: set a later time.end")
     flat = params.as_flat_dict()
     flat["hydro.kernel"] = engine.kernel
     params_yaml = params.to_yaml()
@@ -312,11 +580,19 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     every = params["output.checkpoint_every"]
     minutes = params["output.checkpoint_minutes"]
     root = root_of(engine)
+    # the run has started (engine built, snapshot 0 written): only now the earlier run's files go
+    written = [] if resume is not None else [snapshot(first - 1)]
+    if root:
+        remove_earlier_outputs(earlier)
+        write_text(out / "parameters_used.yml", params.to_yaml())
+        if resume is not None and moved and (run_dir / "steps.csv").is_file():
+            write_text(out / "steps.csv", (run_dir / "steps.csv").read_text())
     log = StepLog(out / "steps.csv", e0, resume_step=engine.steps if resume is not None else None,
                   enabled=root)
     progress = Progress(t_end, quiet or not root)
     start = wallclock.perf_counter()
     last_checkpoint = start
+    checkpointed = engine.steps if resume is not None else None
     caught = []
 
     def on_signal(signum, frame):
@@ -326,14 +602,18 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             handlers[sig] = signal.signal(sig, on_signal)
-    written = [] if resume is not None else [snapshot(0)]
     try:
         for k in range(first, n_out + 1):
             target = t_end * k / n_out
             while engine.time < target:
                 remaining = params["time.max_steps"] - engine.steps
                 if remaining <= 0:
-                    raise RuntimeError(f"time.max_steps = {params['time.max_steps']} reached at t = {engine.time:g}")
+                    path = write_checkpoint(out, engine, params_yaml=params_yaml, next_snapshot=k, e0=e0,
+                                            problem=problem, distributed=params["output.distributed"])
+                    raise MaxStepsReached(f"time.max_steps = {params['time.max_steps']} reached at t = "
+                                          f"{engine.time:g} (time.end = {t_end:g}): checkpoint written to {path}; "
+                                          f"continue with --resume {out} --set time.max_steps=N (N > "
+                                          f"{params['time.max_steps']})")
                 # chunks of steps keep checkpoints, signals and progress responsive; the
                 # step sequence is the same as one advance_to(target)
                 chunk = min(remaining, every - engine.steps % every if every else 64, 64)
@@ -360,8 +640,13 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                                             next_snapshot=k + 1 if reached else k, e0=e0, problem=problem,
                                             distributed=params["output.distributed"])
                     last_checkpoint = wallclock.perf_counter()
+                    checkpointed = engine.steps
                     if caught:
                         raise RunInterrupted(caught[0], path, engine.time, out)
+        if (every or minutes) and checkpointed != engine.steps:
+            # a checkpoint at the end, so that the run can be extended (--resume with a later time.end)
+            write_checkpoint(out, engine, params_yaml=params_yaml, next_snapshot=n_out + 1, e0=e0,
+                             problem=problem, distributed=params["output.distributed"])
     finally:
         for sig, h in handlers.items():
             signal.signal(sig, h)
@@ -371,7 +656,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     totals = engine.totals()
     result = RunResult(problem=problem, out_dir=out, arrays=arrays, time=engine.time, steps=engine.steps,
                        wall_seconds=wall, snapshots=written, totals=totals,
-                       energy_drift=(totals["energy"] - e0) / abs(e0))
+                       energy_drift=(totals["energy"] - e0) / abs(e0), params=params)
     want_plot = params["output.plot"] if plot is None else plot
     if problem.exact is not None and root:
         from .problems.tube_metrics import seam_time, seam_warning
@@ -382,7 +667,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
         if seam:
             warnings.warn(seam, stacklevel=2)
         ts = seam_time(problem)
-        (out / "errors.json").write_text(json.dumps({"time": engine.time, "scheme": engine.scheme,
+        write_text(out / "errors.json", json.dumps({"time": engine.time, "scheme": engine.scheme,
                                                      "dim": problem.dim, "l1": result.l1,
                                                      "seam_time": ts if ts < float("inf") else None,
                                                      "reference_valid": seam is None}, indent=2))

@@ -32,7 +32,8 @@ from . import problems
 from .errors import EngineUnusable
 from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, load_params
 from .problems.base import Problem
-from .run import build_problem, engine_options, make_engine, problem_from_snapshot, write_engine_snapshot
+from .run import (build_problem, engine_options, make_engine, problem_from_snapshot, restart_params,
+                  write_engine_snapshot)
 
 __all__ = ["Simulation", "Particles"]
 
@@ -106,7 +107,10 @@ def _params(params, sets: list) -> Params:
         if any(o.partition("=")[0].strip() == "scheme.name" for o in sets):
             # another scheme: the old scheme's own keys would be refused
             values = {k: v for k, v in values.items() if not k.startswith("scheme.") or k == "scheme.name"}
-        return load_params(text=Params(values).to_yaml(), overrides=sets)
+        new = load_params(text=Params(values).to_yaml(), overrides=sets)
+        # what was set explicitly: the Params' own explicit keys and `sets` (not every key of the text)
+        return Params(new.as_flat_dict(), {**params.origin,
+                                           **{k: w for k, w in new.origin.items() if w.startswith("--set")}})
     if params is None:
         return load_params(overrides=sets)
     path = Path(params)
@@ -285,7 +289,7 @@ class Simulation:
         """
         if isinstance(overrides, str):
             overrides = (overrides,)
-        p = _params(params, list(overrides) + _override_strings(kw_overrides))
+        p = restart_params(_params(params, list(overrides) + _override_strings(kw_overrides)))
         sim = cls.__new__(cls)
         sim._setup(build_problem(p), p)
         return sim
@@ -302,8 +306,12 @@ class Simulation:
 
     @classmethod
     def from_snapshot(cls, path, params=None, **overrides) -> "Simulation":
-        """Starts from a snapshot or a GADGET/SWIFT initial-conditions file (time restarts at 0)."""
+        """Starts from a snapshot or a GADGET/SWIFT initial-conditions file, at its time (Header/Time).
+
+        A vesph snapshot's recorded physics (scheme.*, hydro.*, viscosity.*) are taken over;
+        setting one of them to another value is a ValueError (vesph.errors.InputError)."""
         p = _params(params, _override_strings(dict(overrides, **{"initial_conditions.file": str(path)})))
+        p = restart_params(p)
         sim = cls.__new__(cls)
         sim._setup(problem_from_snapshot(path, p), p)
         return sim

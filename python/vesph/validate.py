@@ -169,7 +169,7 @@ def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, pr
     start = wallclock.perf_counter()
     rec = {"key": key, "problem": case.problem, "dim": case.dim, "scheme": scheme, "resolution": resolution}
     try:
-        r = run(params, out_dir=d, quiet=True, plot=False)
+        r = run(params, out_dir=d, quiet=True, plot=False, overwrite=True)  # a case re-run replaces its output
         final = r.arrays
         rec.update(time=r.time, steps=r.steps, seconds=r.wall_seconds, n=len(final["masses"]),
                    metrics=derived(problems.metrics(case.problem, final, r.time, r.problem)))

@@ -36,3 +36,5 @@ class Problem:
     #: problems with an exact or steady solution that is not a 1-D profile (the run driver's tube
     #: errors use `exact`, so multi-D problems leave `exact` as None and set this instead)
     reference: Optional[Callable] = None
+    #: the time the initial conditions are at: 0, or a snapshot's time for a restart from it
+    time: float = 0.0
