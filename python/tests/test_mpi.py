@@ -5,11 +5,13 @@ its height) on 2 and 4 ranks (4 oversubscribed on 2 cores), for every scheme,
 past the re-sort at step 32 where particles migrate between ranks; and a
 restart under MPI; and individual time steps on several ranks.
 
-Summation order differs with the decomposition, so the runs agree to
-round-off, not bit for bit: 1e-10 relative. The volume scheme's SOR sweeps a
-cell shared by several ranks whole on each of them, so it agrees to round-off
-too. Its CG option agrees on Kelvin-Helmholtz; on 3-D Sod CG stopped at the
-tolerance amplifies any round-off about eightfold per step, serial runs
+Every neighbour sum runs in one order on any decomposition (cells on a frame
+all ranks share, each listing its particles by ID: crates/vesph-core/src/cells.rs),
+and the volume scheme's SOR sweeps a cell shared by several ranks whole on
+each of them in ID order, so the runs match the serial run bit for bit. The
+exception is the volume scheme's CG option, whose dot products are sums over
+ranks: it agrees to round-off on Kelvin-Helmholtz; on 3-D Sod CG stopped at
+the tolerance amplifies any round-off about eightfold per step, serial runs
 included (docs/mpi.md), so no decomposition can match it there.
 """
 
@@ -69,6 +71,13 @@ def serial(case, scheme, tmp_path):
     return _serial[case, scheme]
 
 
+def assert_same_bits(a, b):
+    """The time and every field of two runs are equal bit for bit."""
+    assert np.array_equal(a["ids"], b["ids"])
+    for k in ("time", *FIELDS):
+        assert a[k].tobytes() == b[k].tobytes(), f"{k} differs by up to {float(np.abs(a[k] - b[k]).max()):.3e}"
+
+
 def worst_difference(a, b):
     """The largest relative difference of the time and of any field (over its largest value)."""
     assert np.array_equal(a["ids"], b["ids"])
@@ -81,7 +90,7 @@ def worst_difference(a, b):
 def test_mpi_run_matches_the_serial_run(scheme, case, ranks, tmp_path):
     ref = serial(case, scheme, tmp_path)
     got = launch(ranks, case, scheme, tmp_path / "mpi.npz")
-    assert worst_difference(ref, got) < 1e-10
+    assert_same_bits(ref, got)
 
 
 @pytest.mark.parametrize("ranks", [2, 4])
@@ -106,7 +115,7 @@ def test_individual_steps_under_mpi_match_the_serial_run(scheme, case, ranks, tm
     # (on Sod 15-33% fewer; pa, which stalls on Sod with individual steps, runs the strip: 1% fewer)
     assert ref["updates"] < (0.99 if case == "strip-2d" else 0.9) * n * ref["boundaries"]
     assert got["updates"] == ref["updates"]  # the same bins, particle for particle
-    assert worst_difference(ref, got) < 1e-10
+    assert_same_bits(ref, got)
 
 
 @pytest.mark.parametrize("extra", [{}, INDIVIDUAL, {"DISTRIBUTED_CHECKPOINT": "1"}],
@@ -115,7 +124,7 @@ def test_restart_under_mpi_continues_the_run(extra, tmp_path):
     ref = launch(2, "sod-3d", "disph", tmp_path / "straight.npz", extra)
     got = launch(2, "sod-3d", "disph", tmp_path / "resumed.npz",
                  {"CHECKPOINT_AT": "20", "CHECKPOINT_DIR": str(tmp_path / "ck"), **extra})
-    assert worst_difference(ref, got) < 1e-10
+    assert_same_bits(ref, got)
     if extra.get("DISTRIBUTED_CHECKPOINT"):
         from vesph.checkpoint import latest_checkpoint, read_checkpoint
 

@@ -2,19 +2,89 @@
 //!
 //! Entries are binned into cubic cells no smaller than the largest search
 //! radius asked for, by a counting sort, so a query visits 3^D cells.
+//!
+//! The cells are laid on a [`CellFrame`] that every rank shares, and each
+//! cell lists its entries by particle ID (an image after its source, by
+//! position). A query therefore meets its neighbours in one order, whatever
+//! the rank holds besides them and however its arrays are ordered, so every
+//! sum over neighbours has the same bits on any number of ranks.
 
 use crate::geometry::Vector;
+
+/// Where the cell boundaries lie: cell c along axis k spans
+/// `anchor[k] + [c, c + 1) size`, for any integer c.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellFrame<const D: usize> {
+    pub anchor: Vector<D>,
+    pub size: f64,
+}
+
+impl<const D: usize> CellFrame<D> {
+    /// Cells of edge at least `min_cell` anchored at `anchor`, enlarged until
+    /// no more than 4n + 64 of them cover the box `lo..hi` that holds `n`
+    /// entries (sparse or spread-out points then do not ask for a huge grid).
+    pub fn covering(
+        anchor: Vector<D>,
+        lo: &Vector<D>,
+        hi: &Vector<D>,
+        n: usize,
+        min_cell: f64,
+    ) -> Self {
+        let mut size = min_cell.max(1e-300);
+        loop {
+            let mut total = 1usize;
+            for k in 0..D {
+                let nk = (((hi[k] - lo[k]) / size).floor() as usize).max(1);
+                total = total.saturating_mul(nk);
+            }
+            if total <= 4 * n.max(1) + 64 {
+                return CellFrame { anchor, size };
+            }
+            size *= 1.26;
+        }
+    }
+
+    /// The frame [`Self::covering`] gives for `points` alone, anchored at their lower corner.
+    pub fn around(points: &[Vector<D>], min_cell: f64) -> Self {
+        let (lo, hi) = bounds(points);
+        Self::covering(lo, &lo, &hi, points.len(), min_cell)
+    }
+}
+
+/// The lower and upper corners of the box around `points` (zeros when empty).
+pub fn bounds<const D: usize>(points: &[Vector<D>]) -> (Vector<D>, Vector<D>) {
+    let mut lo = [f64::INFINITY; D];
+    let mut hi = [f64::NEG_INFINITY; D];
+    for x in points {
+        for k in 0..D {
+            lo[k] = lo[k].min(x[k]);
+            hi[k] = hi[k].max(x[k]);
+        }
+    }
+    if points.is_empty() {
+        return ([0.0; D], [0.0; D]);
+    }
+    (lo, hi)
+}
+
+/// floor(t) as an integer, without a libm call (saturating; NaN gives 0).
+#[inline(always)]
+fn floor_int(t: f64) -> i64 {
+    let c = t as i64;
+    c - ((t < c as f64) as i64)
+}
 
 /// A uniform grid of cells over a set of points.
 #[derive(Clone, Debug)]
 pub struct CellGrid<const D: usize> {
-    lo: Vector<D>,
-    cell_size: f64,
+    frame: CellFrame<D>,
     inv_cell_size: f64,
+    /// the frame's coordinates of this grid's first cell along each axis
+    first: [i64; D],
     dims: [usize; D],
     /// start of each cell's entries in `members`; length ncells + 1
     offsets: Vec<usize>,
-    /// entry indices sorted by cell
+    /// entry indices sorted by cell, and within a cell by particle ID
     members: Vec<u32>,
     cell_of: Vec<u32>,
     /// the largest support radius among each cell's entries (see `set_supports`)
@@ -25,9 +95,12 @@ pub struct CellGrid<const D: usize> {
 impl<const D: usize> Default for CellGrid<D> {
     fn default() -> Self {
         CellGrid {
-            lo: [0.0; D],
-            cell_size: 1.0,
+            frame: CellFrame {
+                anchor: [0.0; D],
+                size: 1.0,
+            },
             inv_cell_size: 1.0,
+            first: [0; D],
             dims: [1; D],
             offsets: vec![0, 0],
             members: Vec::new(),
@@ -39,43 +112,31 @@ impl<const D: usize> Default for CellGrid<D> {
 }
 
 impl<const D: usize> CellGrid<D> {
-    /// Bins `points` into cells of edge at least `min_cell`.
-    pub fn build(&mut self, points: &[Vector<D>], min_cell: f64) {
+    /// Bins `points` (with their particle IDs) into the cells of `frame`
+    /// that hold any of them, each cell listing its entries by ID and then
+    /// by position.
+    pub fn build(&mut self, points: &[Vector<D>], ids: &[u64], frame: CellFrame<D>) {
         let n = points.len();
-        let mut lo = [f64::INFINITY; D];
-        let mut hi = [f64::NEG_INFINITY; D];
+        self.frame = frame;
+        self.inv_cell_size = 1.0 / frame.size;
+        let mut first = [i64::MAX; D];
+        let mut last = [i64::MIN; D];
         for x in points {
             for k in 0..D {
-                lo[k] = lo[k].min(x[k]);
-                hi[k] = hi[k].max(x[k]);
+                let c = self.frame_coord(x[k], k);
+                first[k] = first[k].min(c);
+                last[k] = last[k].max(c);
             }
         }
         if n == 0 {
-            lo = [0.0; D];
-            hi = [0.0; D];
+            first = [0; D];
+            last = [0; D];
         }
-        // keep the cell count within a few per point
-        let mut size = min_cell.max(1e-300);
-        loop {
-            let mut total = 1usize;
-            for k in 0..D {
-                let nk = (((hi[k] - lo[k]) / size).floor() as usize).max(1);
-                total = total.saturating_mul(nk);
-            }
-            if total <= 4 * n.max(1) + 64 {
-                break;
-            }
-            size *= 1.26;
-        }
-        let mut dims = [1usize; D];
+        self.first = first;
         for k in 0..D {
-            dims[k] = (((hi[k] - lo[k]) / size).floor() as usize).max(1);
+            self.dims[k] = (last[k] - first[k] + 1) as usize;
         }
-        self.lo = lo;
-        self.cell_size = size;
-        self.inv_cell_size = 1.0 / size;
-        self.dims = dims;
-        let ncells: usize = dims.iter().product();
+        let ncells: usize = self.dims.iter().product();
 
         let mut cell_of = std::mem::take(&mut self.cell_of);
         cell_of.clear();
@@ -101,17 +162,31 @@ impl<const D: usize> CellGrid<D> {
             self.offsets[c] = self.offsets[c - 1];
         }
         self.offsets[0] = 0;
+        // the order within a cell is the particles' own, not this rank's indices
+        for c in 0..ncells {
+            self.members[self.offsets[c]..self.offsets[c + 1]].sort_unstable_by(|&a, &b| {
+                let (a, b) = (a as usize, b as usize);
+                ids[a].cmp(&ids[b]).then_with(|| {
+                    (0..D)
+                        .map(|k| points[a][k].total_cmp(&points[b][k]))
+                        .find(|o| o.is_ne())
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                })
+            });
+        }
     }
 
+    /// The frame's cell coordinate of `x` along axis k.
+    #[inline(always)]
+    fn frame_coord(&self, x: f64, k: usize) -> i64 {
+        floor_int((x - self.frame.anchor[k]) * self.inv_cell_size)
+    }
+
+    /// This grid's cell coordinate of `x` along axis k, clamped to the grid.
     #[inline]
     fn coord(&self, x: f64, k: usize) -> usize {
-        // truncation is floor for c ≥ 1 (and avoids a libm call in portable builds)
-        let c = (x - self.lo[k]) * self.inv_cell_size;
-        if c < 1.0 {
-            0
-        } else {
-            (c as usize).min(self.dims[k] - 1)
-        }
+        let c = self.frame_coord(x, k) - self.first[k];
+        c.clamp(0, self.dims[k] as i64 - 1) as usize
     }
 
     #[inline]
@@ -133,10 +208,6 @@ impl<const D: usize> CellGrid<D> {
             last[k] = self.coord(x[k] + radius, k);
         }
         (first, last)
-    }
-
-    pub fn cell_size(&self) -> f64 {
-        self.cell_size
     }
 
     /// Calls `visit(j)` for every entry in the cells that overlap the cube of
@@ -167,12 +238,6 @@ impl<const D: usize> CellGrid<D> {
                 self.offsets[row + last[0] + 1],
             );
         });
-    }
-
-    /// Every entry index in cell order: slot s holds entry `slots()[s]`.
-    #[inline]
-    pub fn slots(&self) -> &[u32] {
-        &self.members
     }
 }
 
@@ -275,14 +340,10 @@ impl<const D: usize> CellGrid<D> {
     /// Distance along axis k from coordinate `x` to cell column `c` (0 inside).
     #[inline(always)]
     fn axis_gap(&self, x: f64, c: usize, k: usize) -> f64 {
-        let lo = self.lo[k] + c as f64 * self.cell_size;
-        // the last cell also holds points beyond its nominal edge
-        let hi = if c + 1 == self.dims[k] {
-            f64::INFINITY
-        } else {
-            lo + self.cell_size
-        };
-        if x < lo && c > 0 {
+        // the cell's edges from the frame's integer coordinates: the same bits on every rank
+        let lo = self.frame.anchor[k] + (self.first[k] + c as i64) as f64 * self.frame.size;
+        let hi = lo + self.frame.size;
+        if x < lo {
             lo - x
         } else if x > hi {
             x - hi
@@ -298,25 +359,5 @@ impl<const D: usize> CellGrid<D> {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
-    }
-
-    /// The entries binned in cell `c`.
-    #[inline]
-    pub fn members(&self, c: usize) -> &[u32] {
-        &self.members[self.offsets[c]..self.offsets[c + 1]]
-    }
-
-    /// The colour of cell `c`: the parity of each of its coordinates, as bits
-    /// (2^D colours). Two different cells of one colour are at least one cell
-    /// edge apart, so when the edge is no smaller than every support radius
-    /// their particles never interact (formulations.md §4).
-    pub fn colour(&self, c: usize) -> usize {
-        let mut rest = c;
-        let mut colour = 0;
-        for k in 0..D {
-            colour |= (rest % self.dims[k] % 2) << k;
-            rest /= self.dims[k];
-        }
-        colour
     }
 }

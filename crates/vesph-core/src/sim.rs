@@ -11,7 +11,7 @@ use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::cells::CellGrid;
+use crate::cells::{self, CellFrame, CellGrid};
 use crate::comm::{Comm, Serial};
 use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
@@ -505,6 +505,27 @@ impl<const D: usize> Simulation<D> {
         self.comm.max_f64(local)
     }
 
+    /// The cells every rank lays over its entries: anchored at the box's lower
+    /// corner and sized from the owned particles of all ranks (their bounds
+    /// and count), so that a serial run and any decomposition bin each
+    /// particle into the same cell.
+    fn cell_frame(&self, min_cell: f64) -> CellFrame<D> {
+        let (lo, hi) = cells::bounds(&self.parts.position[..self.parts.n_real]);
+        // [-lo, hi] in one maximum over the ranks
+        let mut v = [0.0; 6];
+        for k in 0..D {
+            v[k] = -lo[k];
+            v[3 + k] = hi[k];
+        }
+        self.comm.max(&mut v[..]);
+        let (mut lo, mut hi) = ([0.0; D], [0.0; D]);
+        for k in 0..D {
+            lo[k] = -v[k];
+            hi[k] = v[3 + k];
+        }
+        CellFrame::covering(self.sim_box.lo, &lo, &hi, self.global_len(), min_cell)
+    }
+
     /// An error on any rank becomes an error on every rank (so that none
     /// waits in a collective for one that has stopped).
     fn collective<T>(&self, r: Result<T>) -> Result<T> {
@@ -559,7 +580,8 @@ impl<const D: usize> Simulation<D> {
             self.ghosts
                 .build(&mut self.parts, &self.sim_box, margin, depth);
             // cells of half a support: a query visits ~2.3x fewer candidates than with whole supports
-            self.grid.build(&self.parts.position, 0.5 * margin / 1.1);
+            let frame = self.cell_frame(0.5 * margin / 1.1);
+            self.grid.build(&self.parts.position, &self.parts.id, frame);
             self.timings.neighbours += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
             let mut pass = DensityPass {

@@ -339,6 +339,7 @@ fn merge(a: Outcome, b: Outcome) -> Outcome {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cells::CellFrame;
     use crate::kernel::KernelKind;
 
     const ETA: f64 = 1.2348;
@@ -359,7 +360,7 @@ mod tests {
         );
         p.weight = p.mass.clone();
         let mut grid = CellGrid::default();
-        grid.build(&p.position, 0.1);
+        grid.build(&p.position, &p.id, CellFrame::around(&p.position, 0.1));
         (p, grid, Kernel::new(KernelKind::CubicSpline, 1))
     }
 
@@ -385,7 +386,7 @@ mod tests {
         // without the outlier every particle has a solution inside a small reach
         p.position[10] = [0.5125];
         let mut grid2 = grid.clone();
-        grid2.build(&p.position, 0.1);
+        grid2.build(&p.position, &p.id, CellFrame::around(&p.position, 0.1));
         solve(&mut p, &grid2, &k, &settings(), Reach(f64::INFINITY), None).unwrap();
         for i in 0..p.len() {
             let y = direct_y(&p, &k, i);

@@ -5,7 +5,7 @@ mod common;
 use std::collections::BTreeSet;
 
 use common::Rng;
-use vesph_core::cells::CellGrid;
+use vesph_core::cells::{CellFrame, CellGrid};
 use vesph_core::geometry::SimBox;
 use vesph_core::ghosts::GhostLayer;
 use vesph_core::particles::Particles;
@@ -111,7 +111,11 @@ fn check<const D: usize>(n: usize, lengths: [f64; D], periodic: [bool; D], radiu
     let mut ghosts = GhostLayer::default();
     ghosts.build(&mut parts, &b, radius, [0.0; D]);
     let mut grid = CellGrid::default();
-    grid.build(&parts.position, radius);
+    grid.build(
+        &parts.position,
+        &parts.id,
+        CellFrame::around(&parts.position, radius),
+    );
     for i in 0..n {
         assert_eq!(
             from_cells(&parts, &ghosts, &grid, &b, i, radius),
