@@ -60,8 +60,9 @@ def main(problem, dim, resolution, scheme, steps, out):
     order = np.argsort(a["ids"])
     # particle updates over every rank: which time bins the particles took
     updates = engine.gather_words(np.array([float(engine.timings()["particle_updates"])])).sum()
+    totals = engine.totals()  # every rank takes part
     if RANK == 0:
-        np.savez(out, time=engine.time, updates=updates, boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
+        np.savez(out, time=engine.time, updates=updates, totals=np.hstack([np.ravel(totals[k]) for k in sorted(totals)]), boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
 
 
 if __name__ == "__main__":

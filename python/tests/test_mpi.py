@@ -72,9 +72,9 @@ def serial(case, scheme, tmp_path):
 
 
 def assert_same_bits(a, b):
-    """The time and every field of two runs are equal bit for bit."""
+    """The time, the conserved totals and every field of two runs are equal bit for bit."""
     assert np.array_equal(a["ids"], b["ids"])
-    for k in ("time", *FIELDS):
+    for k in ("time", "totals", *FIELDS):
         assert a[k].tobytes() == b[k].tobytes(), f"{k} differs by up to {float(np.abs(a[k] - b[k]).max()):.3e}"
 
 

@@ -85,3 +85,119 @@ impl Comm for Serial {
         x
     }
 }
+
+/// Bits of headroom for the number of terms: sums of up to 2^40 terms cannot overflow.
+const TERM_COUNT_BITS: i32 = 40;
+/// Bits per word when integer totals cross ranks as f64 (exact for up to 2^26 ranks).
+const LIMB_BITS: u32 = 26;
+const LIMBS: usize = 5;
+
+/// `x 2^s` for any s (two steps, so that 2^s itself never overflows).
+fn times_power_of_two(x: f64, s: i32) -> f64 {
+    let half = s / 2;
+    x * 2f64.powi(half) * 2f64.powi(s - half)
+}
+
+/// Sums over every rank's terms `term(0..n)` of K quantities, with the same
+/// bits whatever the order of the terms and however they are split between
+/// threads or ranks. Each quantity's terms are put on one fixed-point grid,
+/// 2^-86 of the largest |term| on any rank, and added as integers, which is
+/// associative; the totals cross ranks as exact f64 words. The result is
+/// within 2^-86 N of the largest term of the exact sum, better than a plain
+/// f64 sum.
+pub fn order_free_sums<const K: usize>(
+    comm: &dyn Comm,
+    n: usize,
+    term: impl Fn(usize) -> [f64; K],
+) -> [f64; K] {
+    let mut largest = [0.0f64; K];
+    for i in 0..n {
+        for (l, t) in largest.iter_mut().zip(term(i)) {
+            *l = l.max(t.abs());
+        }
+    }
+    comm.max(&mut largest);
+    // 2^s puts the largest term just below 2^(126 - TERM_COUNT_BITS)
+    let scale: [i32; K] = std::array::from_fn(|k| {
+        let e = if largest[k] > 0.0 && largest[k].is_finite() {
+            largest[k].log2().floor() as i32 + 1
+        } else {
+            0
+        };
+        126 - TERM_COUNT_BITS - e
+    });
+    let mut acc = [0i128; K];
+    for i in 0..n {
+        for (k, t) in term(i).into_iter().enumerate() {
+            // truncation of an exactly scaled value: the same integer on every rank
+            acc[k] += times_power_of_two(t, scale[k]) as i128;
+        }
+    }
+    if comm.is_parallel() {
+        let mask = (1i128 << LIMB_BITS) - 1;
+        let mut words = vec![0.0; K * LIMBS];
+        for k in 0..K {
+            for l in 0..LIMBS {
+                let shifted = acc[k] >> (LIMB_BITS * l as u32);
+                let limb = if l + 1 == LIMBS {
+                    shifted
+                } else {
+                    shifted & mask
+                };
+                words[k * LIMBS + l] = limb as f64;
+            }
+        }
+        comm.sum(&mut words);
+        for k in 0..K {
+            acc[k] = (0..LIMBS)
+                .map(|l| (words[k * LIMBS + l] as i128) << (LIMB_BITS * l as u32))
+                .sum();
+        }
+    }
+    std::array::from_fn(|k| {
+        if largest[k].is_finite() {
+            times_power_of_two(acc[k] as f64, -scale[k])
+        } else {
+            // an infinite or NaN term: report it as a plain sum would
+            (0..n).map(|i| term(i)[k]).sum()
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Terms spread over 30 decades, with both signs.
+    fn terms(n: usize) -> Vec<[f64; 2]> {
+        let mut z = 12345u64;
+        (0..n)
+            .map(|i| {
+                z = z
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = (z >> 11) as f64 / (1u64 << 53) as f64;
+                let x = (u - 0.5) * 10f64.powi((i % 30) as i32 - 15);
+                [x, x.abs()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn order_free_sums_do_not_depend_on_the_order_and_are_accurate() {
+        let t = terms(10_000);
+        let forward = order_free_sums(&Serial, t.len(), |i| t[i]);
+        let backward = order_free_sums(&Serial, t.len(), |i| t[t.len() - 1 - i]);
+        assert_eq!(forward[0].to_bits(), backward[0].to_bits());
+        assert_eq!(forward[1].to_bits(), backward[1].to_bits());
+        // plain sums in the two orders differ, and the exact sum lies between
+        let plain: f64 = t.iter().map(|x| x[0]).sum();
+        let plain_back: f64 = t.iter().rev().map(|x| x[0]).sum();
+        let largest = t.iter().fold(0.0f64, |a, x| a.max(x[0].abs()));
+        assert!((forward[0] - plain).abs() <= 1e-12 * largest);
+        assert!((forward[0] - plain_back).abs() <= 1e-12 * largest);
+        assert_eq!(order_free_sums(&Serial, 0, |_| [1.0]), [0.0]);
+        assert_eq!(order_free_sums(&Serial, 3, |_| [0.0]), [0.0]);
+        assert_eq!(order_free_sums(&Serial, 4, |_| [0.25]), [1.0]);
+    }
+}

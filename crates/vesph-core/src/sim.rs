@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::cells::{self, CellFrame, CellGrid};
-use crate::comm::{Comm, Serial};
+use crate::comm::{order_free_sums, Comm, Serial};
 use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
 use crate::error::{Error, ErrorKind, Result};
@@ -855,33 +855,25 @@ impl<const D: usize> Simulation<D> {
     /// Mass, momentum, kinetic and internal energy of the owned particles.
     pub fn totals(&self) -> Totals<D> {
         let p = &self.parts;
-        let mut t = Totals {
-            mass: 0.0,
-            momentum: [0.0; D],
-            kinetic: 0.0,
-            internal: 0.0,
-        };
-        for i in 0..p.n_real {
+        // [mass, kinetic, internal, momentum...]: the same bits on any rank count
+        let sums = order_free_sums::<6>(self.comm.as_ref(), p.n_real, |i| {
             let m = p.mass[i];
-            t.mass += m;
+            let v = p.velocity[i];
+            let mut t = [m, 0.0, p.energy[i], 0.0, 0.0, 0.0];
             let mut v2 = 0.0;
             for k in 0..D {
-                t.momentum[k] += m * p.velocity[i][k];
-                v2 += p.velocity[i][k] * p.velocity[i][k];
+                t[3 + k] = m * v[k];
+                v2 += v[k] * v[k];
             }
-            t.kinetic += 0.5 * m * v2;
-            t.internal += p.energy[i];
+            t[1] = 0.5 * m * v2;
+            t
+        });
+        Totals {
+            mass: sums[0],
+            momentum: std::array::from_fn(|k| sums[3 + k]),
+            kinetic: sums[1],
+            internal: sums[2],
         }
-        if self.comm.is_parallel() {
-            let mut v = vec![t.mass, t.kinetic, t.internal];
-            v.extend_from_slice(&t.momentum);
-            self.comm.sum(&mut v);
-            t.mass = v[0];
-            t.kinetic = v[1];
-            t.internal = v[2];
-            t.momentum.copy_from_slice(&v[3..]);
-        }
-        t
     }
 }
 
