@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import vesph
-from vesph.errors import EngineUnusable
+from vesph.errors import EngineUnusable, SolverError
 
 CTRL_C = textwrap.dedent("""
     import sys, time, vesph
@@ -87,13 +87,17 @@ def failing_volume_sedov():
 @pytest.mark.parametrize("how", ["run", "step"])
 def test_a_failed_step_makes_the_simulation_unusable(how, tmp_path):
     sim = failing_volume_sedov()
-    with pytest.raises(RuntimeError, match="step 39"):
+    with pytest.raises(SolverError, match="step 39"):
         if how == "run":
             sim.run(until=1.0)
         else:
             for _ in range(1000):
                 sim.step()
     assert sim.failure is not None and "step 39 failed" in sim.failure and "38 steps completed" in sim.failure
+    assert sim.steps == 38  # the engine counts completed steps only
+    # the engine itself refuses to go on, whoever calls it
+    with pytest.raises(EngineUnusable, match="cannot go on: step 39 failed"):
+        sim.engine.step()
     # the diagnostics can still be read
     assert len(sim.log["step"]) == 38 and sim.log["step"][-1] == 38
     assert np.sum(sim.particles.volumes <= 0) > 0

@@ -393,8 +393,9 @@ class Simulation:
 
     @property
     def failure(self) -> Optional[str]:
-        """None, or what failed: after a failed step the engine is left part-way through that step
-        (``steps`` counts it, some arrays are updated), and the Simulation refuses to go on."""
+        """None, or what failed: after a failed step the particles are left part-way through that
+        step (``steps`` and ``time`` count the completed steps only), and the Simulation, like its
+        engine, refuses to go on."""
         return getattr(self, "_failure", None)
 
     def _check_usable(self, what: str) -> None:

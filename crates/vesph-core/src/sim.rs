@@ -216,6 +216,9 @@ pub struct Simulation<const D: usize> {
     /// per-step records since the log was last drained
     pub step_log: Vec<StepRecord<D>>,
     pub timings: PassTimings,
+    /// why a step failed part-way: the state is then half-updated, and every
+    /// later step is refused (`steps` and `time` stay at the last completed step)
+    failure: Option<String>,
 }
 
 fn check_finite_positive(name: &str, values: &[f64], ids: &[u64]) -> Result<()> {
@@ -393,6 +396,7 @@ impl<const D: usize> Simulation<D> {
             last_volume_report: VolumeReport::default(),
             step_log: Vec::new(),
             timings: PassTimings::default(),
+            failure: None,
         };
         sim.activate_all();
         sim.compute_derivatives(false)
@@ -741,7 +745,36 @@ impl<const D: usize> Simulation<D> {
     /// Takes one kick-drift-kick step of min(next Δt, `dt_limit`); returns the
     /// step taken. With individual steps this is one cycle: from one
     /// synchronisation point to the next, through every time bin.
+    ///
+    /// A step that fails leaves the particles part-way through it: `steps` and
+    /// `time` still count the completed steps only, and every later call is
+    /// refused with [`ErrorKind::Unusable`], naming the failure.
     pub fn step(&mut self, dt_limit: f64) -> Result<f64> {
+        if let Some(why) = &self.failure {
+            return Err(Error {
+                kind: ErrorKind::Unusable,
+                message: format!("the simulation cannot go on: {why}"),
+            });
+        }
+        let (steps, time) = (self.steps, self.time);
+        self.take_step(dt_limit).inspect_err(|e| {
+            self.failure = Some(format!(
+                "step {} failed and left the particles part-way through it ({steps} steps completed, \
+                 t = {time}): {}",
+                steps + 1,
+                e.message
+            ));
+            self.steps = steps;
+            self.time = time;
+        })
+    }
+
+    /// Why a step failed, if one did (see [`Self::step`]).
+    pub fn failure(&self) -> Option<&str> {
+        self.failure.as_deref()
+    }
+
+    fn take_step(&mut self, dt_limit: f64) -> Result<f64> {
         let dt = self.dt_next.min(dt_limit);
         if !(dt.is_finite() && dt > 0.0) {
             return Err(Error::nonphysical(format!(

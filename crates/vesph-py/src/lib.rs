@@ -16,11 +16,26 @@ use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::smoothing::SmoothingSettings;
 use vesph_core::viscosity::Viscosity;
 
+/// The engine's error as the matching `vesph.errors` exception (which keeps
+/// ValueError or RuntimeError as its base).
 fn to_py(e: Error) -> PyErr {
-    match e.kind {
-        ErrorKind::InvalidInput => PyValueError::new_err(e.message),
-        _ => PyRuntimeError::new_err(e.message),
-    }
+    let class = match e.kind {
+        ErrorKind::InvalidInput => "InputError",
+        ErrorKind::SolverFailed => "SolverError",
+        ErrorKind::NonPhysical => "NonPhysicalError",
+        ErrorKind::Unusable => "EngineUnusable",
+        ErrorKind::GhostsTooNarrow { .. } | ErrorKind::GhostsTooShallow => "RunFailed",
+    };
+    Python::attach(|py| {
+        py.import("vesph.errors")
+            .and_then(|m| m.getattr(class))
+            .and_then(|c| c.call1((e.message.as_str(),)))
+            .map(PyErr::from_value)
+            .unwrap_or_else(|_| match e.kind {
+                ErrorKind::InvalidInput => PyValueError::new_err(e.message.clone()),
+                _ => PyRuntimeError::new_err(e.message.clone()),
+            })
+    })
 }
 
 enum Inner {
