@@ -10,7 +10,7 @@ use pyo3::types::PyDict;
 use vesph_core::eos::EosChoice;
 use vesph_core::error::{Error, ErrorKind};
 use vesph_core::geometry::SimBox;
-use vesph_core::kernel::KernelKind;
+use vesph_core::kernel::{Kernel, KernelKind};
 use vesph_core::scheme::{Relaxation, SchemeChoice, VolumeSolver, ZUpdate};
 use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::smoothing::SmoothingSettings;
@@ -599,6 +599,35 @@ fn comm() -> std::sync::Arc<dyn vesph_core::comm::Comm> {
     std::sync::Arc::new(vesph_core::comm::Serial)
 }
 
+/// The engine's kernel `name` in `dim` dimensions: W(r_i, h_i) for each pair
+/// of `r` and `h`, and the support ratio H/h (so analysis and plots use the
+/// engine's own kernels, not copies).
+#[pyfunction]
+fn kernel_values<'py>(
+    py: Python<'py>,
+    name: &str,
+    dim: usize,
+    r: PyReadonlyArray1<'py, f64>,
+    h: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
+    if !(1..=3).contains(&dim) {
+        return Err(PyValueError::new_err(format!(
+            "kernel dimension must be 1, 2 or 3, got {dim}"
+        )));
+    }
+    let kernel = Kernel::new(KernelKind::from_name(name).map_err(PyValueError::new_err)?, dim);
+    let (r, h) = (r.as_slice()?, h.as_slice()?);
+    if r.len() != h.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} distances but {} smoothing lengths",
+            r.len(),
+            h.len()
+        )));
+    }
+    let w: Vec<f64> = r.iter().zip(h).map(|(&r, &h)| kernel.w(r, h)).collect();
+    Ok((w.into_pyarray(py), kernel.support_ratio()))
+}
+
 /// Whether this build of the engine has MPI (cargo feature `mpi`).
 #[pyfunction]
 fn mpi_compiled() -> bool {
@@ -637,6 +666,7 @@ fn mpi_rank_size() -> (usize, usize) {
 fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
     m.add_function(wrap_pyfunction!(mpi_compiled, m)?)?;
+    m.add_function(wrap_pyfunction!(kernel_values, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_init, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_finalize, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_rank_size, m)?)?;
