@@ -10,7 +10,7 @@ from pathlib import Path
 
 from . import __version__, problems
 from .errors import EXIT_CODES, EngineUnusable, InputError, VesphError
-from .params import SCHEME_KEYS, ParameterError, capped_threads, load_params, scheme_spec_overrides
+from .params import SCHEME_KEYS, ParameterError, capped_threads, for_target, load_params, scheme_spec_overrides
 
 #: scheme.name -> one line about it, for `vesph list` (README.md's table)
 SCHEME_ABOUT = {
@@ -58,15 +58,10 @@ def _params_for(target: str, args):
     if target.endswith((".yml", ".yaml")) or path.is_file():
         if not path.is_file():
             raise ParameterError(f"parameter file {target} does not exist")
-        first = load_params(path=path, overrides=overrides)
-        name = first["problem.name"]
-        defaults = problems.DEFAULTS.get(name, {}) if name else {}
-        return load_params(path=path, overrides=overrides, problem_defaults=defaults)
+        return for_target(path=path, overrides=overrides)
     if target not in problems.GENERATORS:
         raise ParameterError(f"'{target}' is neither a parameter file nor a problem (known: {', '.join(problems.names())})")
-    defaults = dict(problems.DEFAULTS[target])
-    defaults["problem.name"] = target
-    return load_params(overrides=overrides, problem_defaults=defaults)
+    return for_target(problem=target, overrides=overrides)
 
 
 def _resume_params(ck: dict, args):

@@ -20,7 +20,8 @@ import yaml
 
 from .errors import InputError
 
-__all__ = ["ParameterError", "Params", "Key", "SCHEMA", "SCHEME_KEYS", "load_params", "markdown_reference"]
+__all__ = ["ParameterError", "Params", "Key", "SCHEMA", "SCHEME_KEYS", "load_params", "for_target",
+           "markdown_reference"]
 
 
 class ParameterError(InputError):
@@ -393,6 +394,26 @@ def load_params(path=None, text=None, overrides=(), problem_defaults=None) -> Pa
         if kwhere != "problem defaults":
             origin[dotted] = kwhere
     return Params(values, origin)
+
+
+def for_target(path=None, problem=None, overrides=()) -> Params:
+    """The parameters of a run: schema defaults < the problem's defaults < the YAML file at `path`
+    < `overrides` (``section.key=value`` strings), validated.
+
+    `problem` names a built-in problem: its defaults, with ``problem.name`` set to it. With `path`
+    the problem is the one the file (or an override) names in ``problem.name``, whose defaults go
+    below the file; a file that names none, or an unknown one, has none. With neither: the schema
+    defaults and `overrides`."""
+    from . import problems
+
+    if path is not None and problem is not None:
+        raise ValueError("give path or problem, not both")
+    if problem is not None:
+        return load_params(overrides=overrides, problem_defaults=problems.defaults_of(problem))
+    if path is None:
+        return load_params(overrides=overrides)
+    name = load_params(path=path, overrides=overrides)["problem.name"]
+    return load_params(path=path, overrides=overrides, problem_defaults=problems.DEFAULTS.get(name, {}) if name else {})
 
 
 def _fmt(v: Any) -> str:

@@ -30,7 +30,7 @@ import numpy as np
 
 from . import problems
 from .errors import EngineUnusable
-from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, load_params
+from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, for_target, load_params
 from .problems.base import Problem
 from .run import (build_problem, engine_options, make_engine, problem_from_snapshot, restart_params,
                   write_engine_snapshot)
@@ -112,18 +112,15 @@ def _params(params, sets: list) -> Params:
         return Params(new.as_flat_dict(), {**params.origin,
                                            **{k: w for k, w in new.origin.items() if w.startswith("--set")}})
     if params is None:
-        return load_params(overrides=sets)
+        return for_target(overrides=sets)
     path = Path(params)
     if not path.is_file():
         name = str(params)
         if name in problems.GENERATORS:
-            defaults = dict(problems.DEFAULTS[name], **{"problem.name": name})
-            return load_params(overrides=sets, problem_defaults=defaults)
+            return for_target(problem=name, overrides=sets)
         raise ParameterError(f"parameter file {params} does not exist (and '{params}' is no built-in problem: "
                              f"{', '.join(problems.names())})")
-    first = load_params(path=path, overrides=sets)
-    name = first["problem.name"]
-    return load_params(path=path, overrides=sets, problem_defaults=problems.DEFAULTS.get(name, {}) if name else {})
+    return for_target(path=path, overrides=sets)
 
 
 def _box(box, dim: int):

@@ -23,7 +23,7 @@ from typing import Optional
 import numpy as np
 
 from . import __version__, problems
-from .params import load_params, scheme_spec_overrides
+from .params import for_target, scheme_spec_overrides
 from .snapshot import read_snapshot
 
 DEFAULT_SCHEMES = ("ssph", "disph", "pa:0.25", "volume")
@@ -151,13 +151,12 @@ def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, pr
     """Runs (or reuses) one case/scheme/resolution; returns its record."""
     from .run import run
 
-    defaults = dict(problems.DEFAULTS[case.problem], **{"problem.name": case.problem})
     sets = [f"problem.dim={case.dim}", f"problem.resolution={resolution}", "output.plot=false",
             f"output.snapshots={case.snapshots}", *scheme_overrides(scheme), *case.extra]
     end = case.end_quick if quick else case.end_full
     if end is not None:
         sets.append(f"time.end={end}")
-    params = load_params(overrides=sets, problem_defaults=defaults)
+    params = for_target(problem=case.problem, overrides=sets)
     d = out / "runs" / case.key / scheme.replace(":", "-") / str(resolution)
     key = hashlib.sha256((params.to_yaml() + _engine_fingerprint()).encode()).hexdigest()
     record_path = d / "record.json"

@@ -75,6 +75,11 @@ def names():
     return sorted(GENERATORS)
 
 
+def defaults_of(name: str) -> dict:
+    """Problem `name`'s parameter defaults (dotted keys), with ``problem.name`` set to it."""
+    return dict(DEFAULTS[name], **{"problem.name": name})
+
+
 def physical_memory() -> float:
     """This machine's memory in bytes (inf where the OS does not say)."""
     try:
