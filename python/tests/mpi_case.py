@@ -15,7 +15,7 @@ import tempfile
 import numpy as np
 
 from vesph import Simulation
-from vesph.parallel import RANK
+from vesph.parallel import is_root
 
 
 def strip(resolution, **params):
@@ -61,7 +61,7 @@ def main(problem, dim, resolution, scheme, steps, out):
     # particle updates over every rank: which time bins the particles took
     updates = engine.gather_words(np.array([float(engine.timings()["particle_updates"])])).sum()
     totals = engine.totals()  # every rank takes part
-    if RANK == 0:
+    if is_root():
         np.savez(out, time=engine.time, updates=updates, totals=np.hstack([np.ravel(totals[k]) for k in sorted(totals)]), boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
 
 

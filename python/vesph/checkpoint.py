@@ -92,24 +92,24 @@ def write_checkpoint(out, engine, *, params_yaml: str, next_snapshot: int, e0: f
     master file of virtual datasets over them (:mod:`vesph.distributed`), which reads
     back as the gathered file would.
     """
+    from .parallel import is_root
+
     d = checkpoint_dir(out)
     run = {"params_yaml": params_yaml, "next_snapshot": int(next_snapshot), "e0": float(e0),
            "dim": int(problem.dim), "box_lo": np.asarray(problem.box_lo, dtype=float),
            "box_hi": np.asarray(problem.box_hi, dtype=float),
            "periodic": np.asarray(problem.periodic, dtype=bool), "problem": problem.name}
     if getattr(engine, "ranks", 1) > 1 and distributed:
-        from ._engine import Engine as LocalEngine
-
-        state = dict(LocalEngine.state(engine))
+        state = engine.local_state()
         path = d / f"checkpoint_{state['steps']:010d}.hdf5"
         _make_dir(d)
         write_set(engine, path, len(state["id"]), lambda part, _total: _write_file(part, state, run), "State")
-        if engine.rank == 0:
+        if is_root(engine):
             _prune(d, path)
         return path
     state = engine.state()  # gathered over the ranks; rank 0 writes
     path = d / f"checkpoint_{state['steps']:010d}.hdf5"
-    if getattr(engine, "rank", 0) != 0:
+    if not is_root(engine):
         return path
     _make_dir(d)
     _write_file(path, state, run)

@@ -68,10 +68,12 @@ def write_set(engine, path, count: int, write_part: Callable[[Path, int], object
     `write_part(rank_file(path, rank), total)` (`total` over all ranks), then rank 0
     the master `path` over them (:func:`write_master`). The master exists only once
     every part is complete, and every rank returns after it."""
+    from .parallel import is_root
+
     counts = engine.gather_words(np.array([float(count)])).astype(np.int64)
     write_part(rank_file(path, engine.rank), int(counts.sum()))
     engine.gather_words(np.zeros(1))  # every part is complete before the master names it
-    if engine.rank == 0:
+    if is_root(engine):
         write_master(path, counts, group, adjust)
     engine.gather_words(np.zeros(1))
     return Path(path)

@@ -37,9 +37,10 @@ if ACTIVE:
 RANK, SIZE = _engine.mpi_rank_size()
 
 
-def is_root() -> bool:
-    """Whether this process writes the files (rank 0, or the only process)."""
-    return RANK == 0
+def is_root(engine=None) -> bool:
+    """Whether this process writes the files: rank 0 (of `engine`'s ranks, when one is given),
+    or the only process."""
+    return (RANK if engine is None else getattr(engine, "rank", 0)) == 0
 
 
 def _gather(engine, d: dict, id_key: str) -> dict:
@@ -74,13 +75,22 @@ def _gather(engine, d: dict, id_key: str) -> dict:
 
 
 class Engine(_engine.Engine):
-    """The engine, with `arrays()`, `state()` and `len()` over every rank."""
+    """The engine, with `arrays()`, `state()` and `len()` over every rank; `local_arrays()` and
+    `local_state()` are this rank's own particles."""
 
     def arrays(self):
         return _gather(self, dict(super().arrays()), "ids")
 
     def state(self):
         return _gather(self, dict(super().state()), "id")
+
+    def local_arrays(self) -> dict:
+        """This rank's own particles' arrays, not gathered (a distributed file's part)."""
+        return dict(super().arrays())
+
+    def local_state(self) -> dict:
+        """This rank's own particles' state, not gathered (a distributed checkpoint's part)."""
+        return dict(super().state())
 
     def __len__(self):
         return self.global_len()

@@ -114,11 +114,6 @@ def _check_distinct_positions(pos: np.ndarray) -> None:
                          "point make the smoothing lengths and densities undefined; remove the duplicates")
 
 
-def root_of(engine) -> bool:
-    """Whether this process writes the run's files (rank 0 of an MPI run, or the only process)."""
-    return getattr(engine, "rank", 0) == 0
-
-
 def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: dict):
     """Writes the engine's state as a snapshot, with the solver diagnostics of its last step in the
     header; `flat` is the parameters to record (Params.as_flat_dict with the kernel resolved)."""
@@ -131,11 +126,9 @@ def write_engine_snapshot(path, engine, problem: Problem, params: Params, flat: 
                                 "SolverResidual": rep["solver_residual"], "HIterations": rep["h_iterations"]})
     if ranks > 1 and params["output.distributed"]:
         # each rank writes its own particles; rank 0 then writes the master file over them
-        from ._engine import Engine as LocalEngine
-
-        return write_distributed_snapshot(path, engine, dict(LocalEngine.arrays(engine)), **common)
+        return write_distributed_snapshot(path, engine, engine.local_arrays(), **common)
     arrays = engine.arrays()  # every rank takes part in gathering; rank 0 writes
-    if getattr(engine, "rank", 0) != 0:
+    if not _engine_module().is_root(engine):
         return Path(path)
     return write_snapshot(path, arrays, **common)
 
@@ -579,7 +572,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     n_out = params["output.snapshots"]
     every = params["output.checkpoint_every"]
     minutes = params["output.checkpoint_minutes"]
-    root = root_of(engine)
+    root = _engine_module().is_root(engine)
     # the run has started (engine built, snapshot 0 written): only now the earlier run's files go
     written = [] if resume is not None else [snapshot(first - 1)]
     if root:
