@@ -254,15 +254,12 @@ def figure(case: Case, records: dict, out: Path) -> Optional[Path]:
         if case.figure == "radial":
             c = 0.5 * (np.asarray(s["box_lo"]) + np.asarray(s["box_hi"]))
             r = np.sqrt(((x - c) ** 2).sum(axis=1))
-            if case.problem == "gresho":
-                rel = x - c
-                vphi = (-rel[:, 1] * s["velocities"][:, 0] + rel[:, 0] * s["velocities"][:, 1]) / np.maximum(r, 1e-12)
-                ax.plot(r, vphi, ",", alpha=0.5)
-                from .problems.gresho import v_phi
-
-                rr = np.linspace(0, 0.5, 200)
-                ax.plot(rr, v_phi(rr), "k-", lw=1)
-                ax.set_ylabel(r"$v_\phi$")
+            profile = problems.SPECS[case.problem].profile
+            if profile is not None:
+                ax.plot(r, profile.values(x - c, r, s), ",", alpha=0.5)
+                rr = np.linspace(0, profile.r_max, 200)
+                ax.plot(rr, profile.reference(rr), "k-", lw=1)
+                ax.set_ylabel(profile.label)
             else:
                 ax.plot(r, s["densities"], ",", alpha=0.5)
                 ax.set_ylabel(r"$\rho$")

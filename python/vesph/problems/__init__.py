@@ -6,64 +6,46 @@ import math
 import os
 from typing import Callable, Dict
 
-from .base import Problem
+from .base import Problem, ProblemSpec
 from ..errors import InputError
 from . import contact, gresho, kh, noh, sedov, shocktube, square, tube_metrics
 
+#: every built-in problem: its generator, parameter defaults, metrics, dimensions, one line about it
+#: and (radial problems) the validation figure's reference profile
+SPECS: Dict[str, ProblemSpec] = {s.name: s for s in (
+    ProblemSpec("sod", shocktube.sod, shocktube.SOD_DEFAULTS, tube_metrics.sod_metrics, (1, 2, 3),
+                "Sod's shock tube (1978) against the exact Riemann solution"),
+    ProblemSpec("strong-shock", shocktube.strong_shock, shocktube.STRONG_SHOCK_DEFAULTS,
+                tube_metrics.strong_shock_metrics, (1, 2, 3),
+                "Toro's test 3, a strong shock (P = 1000 | 0.01), against the exact solution"),
+    ProblemSpec("contact", contact.make, contact.DEFAULTS, contact.metrics, (1, 2),
+                "a contact discontinuity (density 4 | 1) at rest at uniform pressure"),
+    ProblemSpec("contact-moving", contact.make_moving, contact.MOVING_DEFAULTS, contact.metrics, (1, 2),
+                "the same contact advected at v = 1"),
+    ProblemSpec("square", square.make, square.DEFAULTS, square.metrics, (2,),
+                "Saitoh & Makino's (2013) dense square at uniform pressure"),
+    ProblemSpec("kh", kh.make, kh.DEFAULTS, kh.metrics, (2,),
+                "the Kelvin-Helmholtz instability of McNally, Lyra & Passy (2012)"),
+    ProblemSpec("sedov", sedov.make, sedov.DEFAULTS, sedov.metrics, (2, 3),
+                "the Sedov-Taylor point blast against its similarity solution"),
+    ProblemSpec("gresho", gresho.make, gresho.DEFAULTS, gresho.metrics, (2,),
+                "the Gresho-Chan vortex, a steady rotating flow", profile=gresho.PROFILE),
+    ProblemSpec("noh", noh.make, noh.DEFAULTS, noh.metrics, (2,), "Noh's implosion, cold gas streaming inwards"),
+)}
+
 #: problem name -> generator(dim, resolution, gamma) -> Problem
-GENERATORS: Dict[str, Callable[..., Problem]] = {
-    "sod": shocktube.sod,
-    "strong-shock": shocktube.strong_shock,
-    "contact": contact.make,
-    "contact-moving": contact.make_moving,
-    "square": square.make,
-    "kh": kh.make,
-    "sedov": sedov.make,
-    "gresho": gresho.make,
-    "noh": noh.make,
-}
+GENERATORS: Dict[str, Callable[..., Problem]] = {k: s.make for k, s in SPECS.items()}
 
 #: problem-specific parameter defaults (dotted keys), applied below the user's file
-DEFAULTS: Dict[str, dict] = {
-    "sod": shocktube.SOD_DEFAULTS,
-    "strong-shock": shocktube.STRONG_SHOCK_DEFAULTS,
-    "contact": contact.DEFAULTS,
-    "contact-moving": contact.MOVING_DEFAULTS,
-    "square": square.DEFAULTS,
-    "kh": kh.DEFAULTS,
-    "sedov": sedov.DEFAULTS,
-    "gresho": gresho.DEFAULTS,
-    "noh": noh.DEFAULTS,
-}
+DEFAULTS: Dict[str, dict] = {k: s.defaults for k, s in SPECS.items()}
 
 #: problem name -> metrics(arrays, time, problem) -> {metric name: float}, from an engine or snapshot
 #: arrays dict (positions, velocities, densities, pressures, internal_energies, masses,
 #: smoothing_lengths, volumes, ids)
-METRICS: Dict[str, Callable[..., dict]] = {
-    "sod": tube_metrics.sod_metrics,
-    "strong-shock": tube_metrics.strong_shock_metrics,
-    "contact": contact.metrics,
-    "contact-moving": contact.metrics,
-    "square": square.metrics,
-    "kh": kh.metrics,
-    "sedov": sedov.metrics,
-    "gresho": gresho.metrics,
-    "noh": noh.metrics,
-}
-
+METRICS: Dict[str, Callable[..., dict]] = {k: s.metrics for k, s in SPECS.items()}
 
 #: problem name -> (its dimensions, one line about it), for `vesph list`
-ABOUT: Dict[str, tuple] = {
-    "sod": ((1, 2, 3), "Sod's shock tube (1978) against the exact Riemann solution"),
-    "strong-shock": ((1, 2, 3), "Toro's test 3, a strong shock (P = 1000 | 0.01), against the exact solution"),
-    "contact": ((1, 2), "a contact discontinuity (density 4 | 1) at rest at uniform pressure"),
-    "contact-moving": ((1, 2), "the same contact advected at v = 1"),
-    "square": ((2,), "Saitoh & Makino's (2013) dense square at uniform pressure"),
-    "kh": ((2,), "the Kelvin-Helmholtz instability of McNally, Lyra & Passy (2012)"),
-    "sedov": ((2, 3), "the Sedov-Taylor point blast against its similarity solution"),
-    "gresho": ((2,), "the Gresho-Chan vortex, a steady rotating flow"),
-    "noh": ((2,), "Noh's implosion, cold gas streaming inwards"),
-}
+ABOUT: Dict[str, tuple] = {k: (s.dims, s.about) for k, s in SPECS.items()}
 
 #: rough peak memory per particle of a run: the engine's ~560 B (docs/performance.md), the
 #: generator's arrays and the copies a snapshot makes

@@ -38,3 +38,35 @@ class Problem:
     reference: Optional[Callable] = None
     #: the time the initial conditions are at: 0, or a snapshot's time for a restart from it
     time: float = 0.0
+
+
+@dataclass(frozen=True)
+class RadialProfile:
+    """A quantity against radius from the box centre, with its reference curve (the validation
+    figure of a radial problem). `values(rel, r, arrays)` gives the particles' values from their
+    offsets `rel` (N, dim) from the centre, radii `r` and the snapshot `arrays`; `reference(r)`
+    the curve, drawn for 0 <= r <= `r_max`; `label` names the quantity on the axis."""
+
+    label: str
+    values: Callable
+    reference: Callable
+    r_max: float
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """Everything vesph knows about one built-in problem."""
+
+    name: str
+    #: generator(dim, resolution, gamma) -> Problem
+    make: Callable[..., Problem]
+    #: parameter defaults (dotted keys), applied below the user's file
+    defaults: dict
+    #: metrics(arrays, time, problem) -> {metric name: float}, from an engine or snapshot arrays dict
+    metrics: Callable[..., dict]
+    #: the dimensions it runs in
+    dims: tuple
+    #: one line about it, for `vesph list`
+    about: str
+    #: the validation figure's radial profile against its reference (None: the density, no reference)
+    profile: Optional[RadialProfile] = None

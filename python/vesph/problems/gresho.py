@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._lattice import build, check_dim, lattice, min_image, u_from_p
+from .base import RadialProfile
 
 CENTRE = np.array([0.5, 0.5])
 DEFAULT_RESOLUTION = 64
@@ -76,3 +77,13 @@ def metrics(arrays: dict, time: float, problem) -> dict:
     vphi = (d[:, 0] * v[:, 1] - d[:, 1] * v[:, 0]) / r
     vr = (d[:, 0] * v[:, 0] + d[:, 1] * v[:, 1]) / r
     return {"vphi_l1": float(np.mean(np.abs(vphi - v_phi(r)))), "vr_rms": float(np.sqrt(np.mean(vr**2)))}
+
+
+def _azimuthal_velocity(rel: np.ndarray, r: np.ndarray, arrays: dict) -> np.ndarray:
+    """v_phi = (rel x v) / r of each particle at offset `rel` and radius `r` from the centre."""
+    v = arrays["velocities"]
+    return (-rel[:, 1] * v[:, 0] + rel[:, 0] * v[:, 1]) / np.maximum(r, 1e-12)
+
+
+#: the validation figure: the particles' v_phi against the steady v_phi(r)
+PROFILE = RadialProfile(r"$v_\phi$", _azimuthal_velocity, v_phi, 0.5)
