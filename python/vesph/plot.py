@@ -1,8 +1,8 @@
 """Plots: runs against exact solutions, and snapshots as profiles, maps, slices,
 projections and movies (``vesph plot``, ``vesph movie``).
 
-Maps are SPH interpolations of the particles onto a grid with the snapshot's
-kernel, written here in numpy (the engine's kernels, same h convention).
+Maps are SPH interpolations of the particles onto a grid, in numpy, with the
+snapshot's kernel evaluated by the engine itself (``vesph._engine.kernel_values``).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Optional
 
 import numpy as np
 
+from . import _engine
 from .analysis import binned, tube_fields
 
 
@@ -67,48 +68,13 @@ def shock_tube(runs: dict, exact, time: float, out, title: str = "", dim: int = 
     return out
 
 
-# --------------------------------------------------------------------------- SPH kernels in numpy
+# --------------------------------------------------------------------------- SPH kernels
 #
-# The same kernels as the engine (crates/vesph-core/src/kernel.rs): W(r, h) = C_D / H^D f(r/H)
-# with support H = gamma_K h and h twice the kernel's standard deviation (Dehnen & Aly 2012).
-# C_D and gamma_K are computed here from f by exact (Gauss-Legendre) quadrature.
+# The engine's own kernels (crates/vesph-core/src/kernel.rs, through vesph._engine.kernel_values):
+# W(r, h) = C_D / H^D f(r/H) with support H = gamma_K h and h twice the kernel's standard deviation
+# (Dehnen & Aly 2012).
 
-KERNELS = ("cubic", "quintic", "wendland-c2", "wendland-c4", "wendland-c6")
-
-
-def _shape(kernel: str, dim: int, q: np.ndarray) -> np.ndarray:
-    """The kernel's f(q) for q >= 0 (zero for q >= 1)."""
-    q = np.asarray(q, dtype=float)
-    t = np.clip(1.0 - q, 0.0, None)
-    plus = lambda a: np.clip(a - q, 0.0, None)  # noqa: E731
-    if kernel == "cubic":
-        return t**3 - 4.0 * plus(0.5) ** 3
-    if kernel == "quintic":
-        return t**5 - 6.0 * plus(2.0 / 3.0) ** 5 + 15.0 * plus(1.0 / 3.0) ** 5
-    if dim == 1:
-        forms = {"wendland-c2": (3, (1.0, 3.0)), "wendland-c4": (5, (1.0, 5.0, 8.0)),
-                 "wendland-c6": (7, (1.0, 7.0, 19.0, 21.0))}
-    else:
-        forms = {"wendland-c2": (4, (1.0, 4.0)), "wendland-c4": (6, (1.0, 6.0, 35.0 / 3.0)),
-                 "wendland-c6": (8, (1.0, 8.0, 25.0, 32.0))}
-    if kernel not in forms:
-        raise ValueError(f"unknown kernel '{kernel}' (known: {', '.join(KERNELS)})")
-    power, coeffs = forms[kernel]
-    return t**power * np.polynomial.polynomial.polyval(q, coeffs)
-
-
-def _moments(kernel: str, dim: int, ks) -> list:
-    """I_k = integral_0^1 f(q) q^k dq, exact for the piecewise polynomials."""
-    x, w = np.polynomial.legendre.leggauss(16)
-    edges = (0.0, 1.0 / 3.0, 0.5, 2.0 / 3.0, 1.0)
-    out = []
-    for k in ks:
-        total = 0.0
-        for a, b in zip(edges[:-1], edges[1:]):
-            q = 0.5 * (b - a) * x + 0.5 * (a + b)
-            total += 0.5 * (b - a) * np.sum(w * _shape(kernel, dim, q) * q**k)
-        out.append(total)
-    return out
+KERNELS = tuple(_engine.KERNELS)
 
 
 class Kernel:
@@ -120,10 +86,7 @@ class Kernel:
         if dim not in (1, 2, 3):
             raise ValueError(f"kernel dimension must be 1, 2 or 3, got {dim}")
         self.name, self.dim = name, dim
-        i_low, i_up = _moments(name, dim, (dim - 1, dim + 1))
-        surface = {1: 2.0, 2: 2.0 * np.pi, 3: 4.0 * np.pi}[dim]
-        self.norm = 1.0 / (surface * i_low)
-        self.gamma = 0.5 * np.sqrt(dim * i_low / i_up)
+        self.gamma = _engine.kernel_values(name, dim, np.zeros(1), np.ones(1))[1]
         self._column = None
 
     def support(self, h):
@@ -132,25 +95,26 @@ class Kernel:
 
     def w(self, r, h) -> np.ndarray:
         """W(r, h) in 1 / length^dim."""
-        big_h = self.support(h)
-        return self.norm / big_h**self.dim * _shape(self.name, self.dim, np.asarray(r) / big_h)
+        r, h = np.broadcast_arrays(np.asarray(r, dtype=float), np.asarray(h, dtype=float))
+        values, _ = _engine.kernel_values(self.name, self.dim, np.ascontiguousarray(r).ravel(),
+                                          np.ascontiguousarray(h).ravel())
+        return values.reshape(r.shape)[()]
 
     def column(self, r, h) -> np.ndarray:
         """The 3-D kernel integrated along a line of sight at projected distance r (1 / length^2)."""
         if self.dim != 3:
             raise ValueError("the column (projected) kernel is that of a 3-D kernel")
         if self._column is None:
+            # h = 1: the column at q = r/H, 2 int_0^sqrt(H^2 - r^2) W(sqrt(r^2 + z^2), 1) dz (Gauss-Legendre)
             qs = np.linspace(0.0, 1.0, 513)
             x, w = np.polynomial.legendre.leggauss(64)
-            table = []
-            for q in qs:
-                half = np.sqrt(max(0.0, 1.0 - q * q))
-                s = 0.5 * half * (x + 1.0)
-                table.append(2.0 * 0.5 * half * np.sum(w * _shape(self.name, 3, np.sqrt(q * q + s * s))))
-            self._column = (qs, np.array(table))
-        big_h = self.support(h)
-        q = np.asarray(r) / big_h
-        return self.norm / big_h**2 * np.interp(q, *self._column, right=0.0)
+            half = self.gamma * np.sqrt(np.clip(1.0 - qs * qs, 0.0, None))
+            z = 0.5 * half[:, None] * (x + 1.0)
+            radius = np.sqrt((self.gamma * qs[:, None]) ** 2 + z**2)
+            values = self.w(radius, 1.0)
+            self._column = (qs, half * (values * w).sum(axis=1))
+        h = np.asarray(h, dtype=float)
+        return np.interp(np.asarray(r) / self.support(h), *self._column, right=0.0) / h**2
 
 
 # --------------------------------------------------------------------------- SPH interpolation onto grids
