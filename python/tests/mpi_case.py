@@ -10,7 +10,6 @@ master file), and a new engine resumed from it takes the rest.
 
 import os
 import sys
-import tempfile
 
 import numpy as np
 
@@ -62,7 +61,9 @@ def main(problem, dim, resolution, scheme, steps, out):
     updates = engine.gather_words(np.array([float(engine.timings()["particle_updates"])])).sum()
     totals = engine.totals()  # every rank takes part
     if is_root():
-        np.savez(out, time=engine.time, updates=updates, totals=np.hstack([np.ravel(totals[k]) for k in sorted(totals)]), boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
+        np.savez(out, time=engine.time, updates=updates,
+                 totals=np.hstack([np.ravel(totals[k]) for k in sorted(totals)]),
+                 boundaries=engine.timings()["substeps"], **{k: np.asarray(v)[order] for k, v in a.items()})
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@ one-line errors for bad plot/movie options, exit statuses and their documentatio
 
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest

@@ -5,8 +5,6 @@
   loads or raises a ValueError that names the file.
 """
 
-import math
-
 import h5py
 import numpy as np
 import pytest

@@ -81,7 +81,8 @@ def assert_same_bits(a, b):
 def worst_difference(a, b):
     """The largest relative difference of the time and of any field (over its largest value)."""
     assert np.array_equal(a["ids"], b["ids"])
-    return max(abs(float(a["time"]) / float(b["time"]) - 1), *(float(np.abs(a[k] - b[k]).max() / np.abs(a[k]).max()) for k in FIELDS))
+    return max(abs(float(a["time"]) / float(b["time"]) - 1),
+               *(float(np.abs(a[k] - b[k]).max() / np.abs(a[k]).max()) for k in FIELDS))
 
 
 @pytest.mark.parametrize("ranks", [2, 4])

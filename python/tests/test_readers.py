@@ -78,7 +78,8 @@ def test_yt_reads_a_vesph_snapshot(snap2d):
     path, sim = snap2d
     ds = yt_load(path)
     assert ds.dimensionality == 2
-    np.testing.assert_allclose(ds.domain_right_edge.to_value("code_length")[:2], sim.problem.box_hi - sim.problem.box_lo)
+    np.testing.assert_allclose(ds.domain_right_edge.to_value("code_length")[:2],
+                               sim.problem.box_hi - sim.problem.box_lo)
     np.testing.assert_allclose(ds.domain_left_edge.to_value("code_length"), 0.0)
     assert abs(float(ds.current_time.to_value("code_time")) - sim.time) < 1e-15
     ad = ds.all_data()

@@ -1,7 +1,6 @@
 """Checkpoints and restarts: a run killed part-way and resumed writes the same
 snapshots, bit for bit, as a run never stopped."""
 
-import os
 import signal
 import subprocess
 import sys

@@ -37,8 +37,8 @@ def test_solver_diagnostics_go_into_snapshot_headers_and_the_step_log(scheme, tm
 
 
 def test_volume_scheme_defaults_to_a_wendland_kernel_and_warns_for_b_splines(tmp_path):
-    r = run(params("sod", "scheme.name=volume", "problem.resolution=50", "output.snapshots=1", "output.plot=false"),
-            out_dir=tmp_path / "a", quiet=True)
+    run(params("sod", "scheme.name=volume", "problem.resolution=50", "output.snapshots=1", "output.plot=false"),
+        out_dir=tmp_path / "a", quiet=True)
     assert json.loads((tmp_path / "a" / "errors.json").read_text())["scheme"] == "volume"
     with h5py.File(tmp_path / "a" / "snapshot_0001.hdf5") as f:
         assert f["HydroScheme"].attrs["Kernel function"] == "wendland-c2"

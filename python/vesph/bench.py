@@ -152,7 +152,8 @@ def bench(n: int, schemes, threads, steps: int) -> dict:
             for t in results[s]:
                 ref = results["disph"].get(t)
                 if ref:
-                    results[s][t]["cost_relative_to_disph"] = results[s][t]["seconds_per_step"] / ref["seconds_per_step"]
+                    results[s][t]["cost_relative_to_disph"] = (results[s][t]["seconds_per_step"]
+                                                               / ref["seconds_per_step"])
     return results
 
 

@@ -10,7 +10,6 @@ file per rank and a master file over them, read back as one.
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
@@ -163,8 +162,8 @@ def find_checkpoint(resume) -> dict:
             continue
         if bad:
             names = ", ".join(str(b) for b, _ in bad)
-            warnings.warn(f"checkpoint {names} cannot be read ({getattr(bad[0][1], 'reason', bad[0][1])}); resuming from the previous "
-                          f"checkpoint, {path}", stacklevel=2)
+            warnings.warn(f"checkpoint {names} cannot be read ({getattr(bad[0][1], 'reason', bad[0][1])}); "
+                          f"resuming from the previous checkpoint, {path}", stacklevel=2)
         ck["path"], ck["run_dir"] = path, p
         return ck
     raise InputError(f"--resume {p}: no checkpoint in {checkpoint_dir(p)} can be read: "

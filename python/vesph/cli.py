@@ -60,7 +60,8 @@ def _params_for(target: str, args):
             raise ParameterError(f"parameter file {target} does not exist")
         return for_target(path=path, overrides=overrides)
     if target not in problems.GENERATORS:
-        raise ParameterError(f"'{target}' is neither a parameter file nor a problem (known: {', '.join(problems.names())})")
+        raise ParameterError(f"'{target}' is neither a parameter file nor a problem "
+                             f"(known: {', '.join(problems.names())})")
     return for_target(problem=target, overrides=overrides)
 
 

@@ -12,7 +12,6 @@ be moved as a whole; a master whose rank files are missing is refused by
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 

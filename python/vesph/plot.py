@@ -375,7 +375,8 @@ def plot_snapshot(path, field: str = "rho", out=None, view: Optional[str] = None
     out = Path(out) if out else path.with_name(f"{path.stem}_{field}.png")
     plt = _pyplot()
     dim = snap["dim"]
-    title = f"{path.name}: {dim}-D, {snap.get('scheme', '?')}, t = {snap['time']:.4g}, {len(snap['positions'])} particles"
+    title = (f"{path.name}: {dim}-D, {snap.get('scheme', '?')}, t = {snap['time']:.4g}, "
+             f"{len(snap['positions'])} particles")
     if dim == 1:
         fig, ax = plt.subplots(figsize=(7, 4.2))
         x, f = _profile_data(snap, field)

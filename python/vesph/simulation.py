@@ -491,7 +491,8 @@ class Simulation:
         flat = self.params.as_flat_dict()
         flat["hydro.kernel"] = self.engine.kernel
         if self._from_arrays:
-            flat["problem.name"] = None      # your arrays, not a built-in problem (whose exact solution would not apply)
+            # your arrays, not a built-in problem (whose exact solution would not apply)
+            flat["problem.name"] = None
         return write_engine_snapshot(path, self.engine, self.problem, self.params, flat)
 
     def engine_options(self) -> dict:

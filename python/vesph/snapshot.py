@@ -46,7 +46,6 @@ ValueError naming the file and what is wrong.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Optional
 

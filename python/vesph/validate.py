@@ -89,8 +89,9 @@ SUITE = [
          thresholds=[Threshold("pressure_blip", "<", 0.45, DI, M + " (0.29-0.37; ssph 0.49)"),
                      Threshold("pressure_blip", "<", 0.6, ("ssph",), M)]),
     Case("contact", 2, (32,), (64,), end_quick=0.5, figure="map", setup="The 2-D contact: a density jump of 4 "
-         "at uniform pressure, at rest.", thresholds=[Threshold("pressure_blip", "<", 0.25, DI, M + " (0.16-0.20)"),
-                                                       Threshold("pressure_blip", "<", 0.45, ("ssph",), M + " (0.36)")]),
+         "at uniform pressure, at rest.",
+         thresholds=[Threshold("pressure_blip", "<", 0.25, DI, M + " (0.16-0.20)"),
+                     Threshold("pressure_blip", "<", 0.45, ("ssph",), M + " (0.36)")]),
     Case("square", 2, (32,), (64,), end_quick=1.0, end_full=8.0, figure="map", setup="Saitoh & Makino (2013): "
          "ρ = 4 inside |x|, |y| < 0.25, 1 outside, P = 2.5, γ = 5/3, equal masses; quick mode stops at t = 1. "
          "squareness is 1 for the initial square and 0 for a disc.",

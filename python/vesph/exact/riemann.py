@@ -178,7 +178,8 @@ class RiemannProblem:
         return rho, v, p
 
     def sample(self, x, t) -> dict:
-        """Return {'rho','v','p','u'} arrays at positions x and time t (t == 0 gives the initial step; x < x0 is left)."""
+        """Return {'rho','v','p','u'} arrays at positions x and time t (t == 0 gives the initial step;
+        x < x0 is left)."""
         x = np.asarray(x, dtype=float)
         t = float(t)
         if t < 0.0:
