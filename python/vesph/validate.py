@@ -72,9 +72,9 @@ M = "measured in quick mode, vesph 0.1.0, with a margin"
 SUITE = [
     Case("sod", 1, (100, 200, 400), (100, 200, 400, 800), setup="Sod (1, 0, 1 | 0.125, 0, 0.1), γ = 1.4, t = 0.2; "
          "equal masses, periodic tube -1 < x < 1, errors over |x| < 0.5.", order_metric="l1_rho",
-         thresholds=[Threshold("l1_rho", "<", 0.01, CONV, "issue 2 (400 particles)"),
-                     Threshold("l1_v", "<", 0.02, CONV, "issue 2"),
-                     Threshold("l1_p", "<", 0.01, CONV, "issue 2"),
+         thresholds=[Threshold("l1_rho", "<", 0.01, CONV, "exact Riemann solution, Toro 2009 ch. 4; 400 particles"),
+                     Threshold("l1_v", "<", 0.02, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
+                     Threshold("l1_p", "<", 0.01, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
                      Threshold("l1_rho", "<", 0.03, ("volume",), M + " (0.019)")]),
     Case("sod", 3, (16,), (32, 64), figure="tube", setup="The 3-D Sod tube on lattices, cross-section 16 left "
          "spacings, binned along x.", thresholds=[Threshold("l1_rho", "<", 0.07, ALL, M + " (0.043-0.049)")]),
