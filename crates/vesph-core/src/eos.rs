@@ -1,5 +1,6 @@
 //! Equations of state: pressure and sound speed from density and specific
-//! energy, and the inverse the pressure-power scheme needs (notes [28], [29]).
+//! energy, and the inverse the pressure-power scheme needs (formulations.md
+//! (F25), (F26); notes [28], [29]).
 
 /// An equation of state p(ρ, u).
 pub trait EquationOfState: Send + Sync {
@@ -8,7 +9,7 @@ pub trait EquationOfState: Send + Sync {
     /// Adiabatic sound speed.
     fn sound_speed(&self, rho: f64, u: f64) -> f64;
     /// The volume V at which a particle of internal energy U = m u has pressure `p`
-    /// (the map V = V(p, U) behind Z = f(y, U), notes [29]).
+    /// (the map V = V(p, U) behind Z = f(y, U), formulations.md (F26), notes [29]).
     fn volume_for_pressure(&self, p: f64, energy: f64) -> f64;
     /// True for the ideal gas, where Z = (γ-1) U y^(1-1/α) and α = 1 needs no iteration.
     fn is_ideal(&self) -> bool;

@@ -55,9 +55,10 @@ pub trait PairForm<const D: usize>: Sync {
     fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64);
 }
 
-/// The notes' form, with the symmetrised kernel W_ij = ½[W(h_i) + W(h_j)]:
-///   m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij        [13], [22], [38]
-///   dU_i/dt     =  Σ_j p_i V_i V_j (v_i - v_j)·∇_i W_ij     [9], [20], [37]
+/// The notes' form, with the symmetrised kernel W_ij = ½[W(h_i) + W(h_j)]
+/// (formulations.md (F17)):
+///   m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij     formulations.md (F14), notes [13], [22], [38]
+///   dU_i/dt     =  Σ_j p_i V_i V_j (v_i - v_j)·∇_i W_ij  formulations.md (F11), notes [9], [20], [37]
 pub struct VolumeElementForm;
 
 impl<const D: usize> PairForm<D> for VolumeElementForm {
@@ -73,7 +74,7 @@ impl<const D: usize> PairForm<D> for VolumeElementForm {
 }
 
 /// Lagrangian standard SPH with grad-h terms (Springel & Hernquist 2002 eqs. 7, 8;
-/// Price 2012 eqs. 61, 66), written for U = m u:
+/// Price 2012 eqs. 61, 66), written for U = m u (formulations.md (F18)-(F20)):
 ///   m_i dv_i/dt = -Σ_j m_i m_j [f_i P_i/ρ_i² ∇_i W(h_i) + f_j P_j/ρ_j² ∇_i W(h_j)]
 ///   dU_i/dt     =  Σ_j m_i m_j f_i P_i/ρ_i² v_ij·∇_i W(h_i)
 pub struct GradHForm;

@@ -22,9 +22,9 @@ pub struct Particles<const D: usize> {
     pub energy: Vec<f64>,
     /// smoothing length h (support radius H = gamma_K h)
     pub h: Vec<f64>,
-    /// the scheme's weight Z (notes [1], [14])
+    /// the scheme's weight Z (formulations.md (F1), (F2); notes [1], [14])
     pub weight: Vec<f64>,
-    /// the smoothed weight y = sum_j Z_j W_ij (notes [2], [14])
+    /// the smoothed weight y = sum_j Z_j W_ij (formulations.md (F2), notes [2], [14])
     pub smoothed: Vec<f64>,
     /// volume element V = Z / y
     pub volume: Vec<f64>,
@@ -53,7 +53,8 @@ pub struct Particles<const D: usize> {
     pub velocity_half: Vec<Vector<D>>,
     /// energy after the first half kick
     pub energy_half: Vec<f64>,
-    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij from the force pass (notes [6], [18])
+    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij from the force pass (formulations.md (F6),
+    /// notes [6], [18])
     pub velocity_divergence: Vec<f64>,
     /// the part of dU/dt due to artificial viscosity
     pub viscous_heating: Vec<f64>,

@@ -1,6 +1,7 @@
 //! The smoothing pass: smoothing lengths and smoothed weights.
 //!
-//! For given weights Z (the scheme's choice, notes [1], [14]) every owned
+//! For given weights Z (the scheme's choice, formulations.md (F1), (F2);
+//! notes [1], [14]) every owned
 //! particle solves
 //!
 //!   y_i = Σ_j Z_j W(r_ij, h_i),     h_i = η (Z_i / y_i)^(1/D),
@@ -104,7 +105,7 @@ fn sums<const D: usize, const FLOW: bool>(
             let vij = sub(&vi, &parts.velocity[j]);
             // ∇_i W = (dW/dr / r) dx; the particle itself (r = 0) adds nothing
             let g = if r > 0.0 { z * dw / r } else { 0.0 };
-            // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (notes [18])
+            // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (formulations.md (F6), notes [18])
             s.div -= g * dot(&vij, &dx);
             let c = cross(&vij, &dx);
             for k in 0..3 {

@@ -1,6 +1,6 @@
 //! Energy-weighted, density-independent SPH: Z = U = m u, so y = q is the
-//! energy density and V = U/q, p = (γ-1) q (notes [1]-[13]; Saitoh & Makino
-//! 2013 in the notes' symmetric form, formulations.md §2).
+//! energy density and V = U/q, p = (γ-1) q (formulations.md (F1)-(F16), notes
+//! [1]-[13]; Saitoh & Makino 2013 in the notes' symmetric form, formulations.md §2).
 //!
 //! The constant (γ-1) of the weight cancels in V and is dropped.
 
@@ -25,7 +25,7 @@ impl<const D: usize> Scheme<D> for Disph {
 
     fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
         let p = &mut *pass.parts;
-        // Z_i = U_i  (notes [1])
+        // Z_i = U_i  (formulations.md (F1), notes [1])
         p.weight[..p.n_real].copy_from_slice(&p.energy[..p.n_real]);
         let r = pass.smooth()?;
         pass.volumes_from_weights();

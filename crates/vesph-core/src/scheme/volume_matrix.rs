@@ -135,7 +135,7 @@ impl SparseRows {
     }
 
     /// For owned `i`: (div v, |curl v|, neighbour count) with weights V_j:
-    /// (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i)   (notes [18] with Z = V, y = 1).
+    /// (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i)   (formulations.md (F6), notes [18], with Z = V, y = 1).
     pub fn divergence_curl<const D: usize>(
         &self,
         pass: &DensityPass<'_, D>,
