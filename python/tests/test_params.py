@@ -215,3 +215,47 @@ def test_the_example_parameter_files_load():
     for f in sorted((Path(__file__).parents[2] / "examples").glob("*.yml")):
         p = load_params(path=f)
         assert p["problem.name"], f
+
+
+def test_scheme_pages_hold_the_engine_settings_table():
+    """docs/schemes/NAME.md lists the scheme's settings as the engine's table has them
+    (regenerate with `python -m vesph.params --scheme-docs docs/schemes`)."""
+    from vesph.params import scheme_settings_block
+
+    for name, keys in SCHEME_KEYS.items():
+        if keys:
+            page = (DOCS.parent / "schemes" / f"{name}.md").read_text(encoding="utf-8")
+            assert scheme_settings_block(name) in page, name
+
+
+def test_engine_settings_are_the_schema_defaults_and_checked_by_the_engine():
+    """The engine's settings table is the one source: params' defaults are its defaults, and the
+    engine itself refuses unknown keys, wrong types and values outside the rules."""
+    import numpy as np
+
+    from vesph import _engine
+    from vesph.errors import InputError
+
+    for d in _engine.settings():
+        if d["public"]:
+            sec, key = d["name"].split(".")
+            assert SCHEMA[sec][key].default == d["default"], d["name"]
+    for s in _engine.schemes():
+        assert {k["name"]: k["default"] for k in s["keys"]} == {k: v.default for k, v in SCHEME_KEYS[s["name"]].items()}
+    x = np.linspace(0, 1, 20, endpoint=False)[:, None]
+
+    def engine(settings):
+        return _engine.Engine(1, x, np.zeros_like(x), np.ones(20), np.ones(20), [0.0], [1.0], [True],
+                              settings=settings)
+
+    for settings, message in [({"hydro.gama": 1.4}, "hydro.gama is not a setting of the engine"),
+                              ({"hydro.gamma": "big"}, "hydro.gamma must be a number"),
+                              ({"time.cfl": 2.0}, r"time.cfl must be in \(0, 1\], got 2"),
+                              ({"scheme.alpha": 0.1}, "scheme.alpha is not a setting of scheme disph"),
+                              ({"scheme.name": "volume", "scheme.solver": "gmres"},
+                               "scheme.solver must be one of sor, cg, got 'gmres'")]:
+        with pytest.raises(InputError, match=message):
+            engine(settings)
+    e = engine({"scheme.name": "pa", "scheme.alpha": 0.5, "hydro.gamma": 1.4})
+    assert e.scheme == "pa" and e.kernel == "cubic"
+    assert engine({"scheme.name": "volume"}).kernel == "wendland-c2"   # auto: the scheme's kernel

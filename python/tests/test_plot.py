@@ -33,7 +33,7 @@ def test_kernels_match_the_engine_and_integrate_to_one():
         for dim in (1, 2, 3):
             k = Kernel(name, dim)
             e = _engine.Engine(dim, np.full((1, dim), 0.5), np.zeros((1, dim)), np.ones(1), np.ones(1), [0.0] * dim,
-                               [1.0] * dim, [True] * dim, kernel=name)
+                               [1.0] * dim, [True] * dim, settings={"hydro.kernel": name})
             assert abs(k.gamma - e.support_ratio) < 1e-12, (name, dim)
             r = np.linspace(0.0, k.gamma, 20001)
             shell = {1: 2.0 + 0 * r, 2: 2 * np.pi * r, 3: 4 * np.pi * r**2}[dim]

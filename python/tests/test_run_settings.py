@@ -29,14 +29,14 @@ def test_threads_above_the_cores_are_capped_with_a_warning():
     # no engine is built here: before the cap, 100000 would have started 100000 threads
     cores = available_cores()
     with pytest.warns(UserWarning, match=rf"run.threads = 100000 .* {cores} cores .* using {cores}"):
-        assert engine_options(sod("run.threads=100000"), 1)["threads"] == cores
+        assert engine_options(sod("run.threads=100000"), 1)["run.threads"] == cores
 
 
 def test_threads_within_the_cores_are_kept_silently():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert engine_options(sod("run.threads=1"), 1)["threads"] == 1
-        assert engine_options(sod("run.threads=0"), 1)["threads"] == 0   # 0 = all cores
+        assert engine_options(sod("run.threads=1"), 1)["run.threads"] == 1
+        assert engine_options(sod("run.threads=0"), 1)["run.threads"] == 0   # 0 = all cores
 
 
 def test_bench_threads_are_capped_and_validated():

@@ -72,7 +72,7 @@ def test_overrides_by_shorthand_section_key_and_dotted_name():
     assert sim.scheme == "pa"
     assert sim.params["scheme.alpha"] == 0.1 and sim.params["viscosity.alpha"] == 0.5
     assert sim.params["time.cfl"] == 0.2 and sim.params["hydro.gamma"] == 1.4
-    assert sim.engine_options()["visc_alpha"] == 0.5
+    assert sim.engine_options()["viscosity.alpha"] == 0.5
     with pytest.raises(ParameterError, match="gama"):
         vesph.Simulation(x, v, m, u, (-1.0, 1.0), gama=1.4)
     with pytest.raises(ParameterError, match="hydro.gamma"):

@@ -90,4 +90,4 @@ def test_a_fixed_step_and_individual_steps_exclude_each_other():
     x = np.linspace(0, 1, 20, endpoint=False)[:, None]
     with pytest.raises(ValueError, match="fixed time step and individual time steps"):
         Engine(1, x, np.zeros_like(x), np.ones(20), np.ones(20), [0.0], [1.0], [True],
-               fixed_dt=1e-3, individual_steps=True)
+               settings={"engine.fixed_dt": 1e-3, "time.individual_steps": True})

@@ -18,13 +18,18 @@ import sys
 
 import numpy as np
 
-SCHEMES = {
-    "ssph": {"scheme": "ssph", "kernel": "cubic"},
-    "disph": {"scheme": "disph", "kernel": "cubic"},
-    "pa": {"scheme": "pa", "kernel": "cubic", "scheme_options": {"alpha": 0.25, "z_update": "evolve",
-                                                              "resync_every": 10}},
-    "volume": {"scheme": "volume", "kernel": "wendland-c2"},
+#: settings the bench gives a scheme beyond its defaults: pa evolves Z between iterations
+#: (its cheap mode); every scheme the engine has is benched (vesph.params.SCHEMES)
+BENCH_SETTINGS = {
+    "pa": {"scheme.alpha": 0.25, "scheme.z_update": "evolve", "scheme.resync_every": 10},
 }
+
+
+def scheme_names() -> list:
+    """Every scheme the engine has, in its order."""
+    from .params import SCHEMES
+
+    return list(SCHEMES)
 
 
 def _rss_kib(field: str) -> int:
@@ -53,8 +58,8 @@ def worker(scheme: str, threads: int, n_side: int, steps: int) -> dict:
 
     base_kib = _rss_kib("VmRSS")
     pos, vel, m, u = box(n_side)
-    opts = dict(SCHEMES[scheme])
-    e = Engine(3, pos, vel, m, u, [0.0] * 3, [1.0] * 3, [True] * 3, threads=threads, **opts)
+    settings = {"scheme.name": scheme, "run.threads": threads, **BENCH_SETTINGS.get(scheme, {})}
+    e = Engine(3, pos, vel, m, u, [0.0] * 3, [1.0] * 3, [True] * 3, settings=settings)
     del pos, vel, m, u
     e.step()  # warm-up
     e.reset_timings()

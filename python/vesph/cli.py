@@ -171,10 +171,11 @@ def cmd_bench(args) -> int:
 
     from . import bench
 
-    schemes = args.schemes.split(",") if args.schemes else list(bench.SCHEMES)
-    unknown = [s for s in schemes if s not in bench.SCHEMES]
+    known = bench.scheme_names()
+    schemes = args.schemes.split(",") if args.schemes else known
+    unknown = [s for s in schemes if s not in known]
     if unknown:
-        raise ValueError(f"unknown scheme(s) {', '.join(unknown)} (known: {', '.join(bench.SCHEMES)})")
+        raise ValueError(f"unknown scheme(s) {', '.join(unknown)} (known: {', '.join(known)})")
     try:
         threads = [int(t) for t in args.threads.split(",")]
     except ValueError:

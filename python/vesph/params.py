@@ -18,6 +18,7 @@ from typing import Any, Dict, Optional
 
 import yaml
 
+from . import _engine
 from .errors import InputError
 
 __all__ = ["ParameterError", "Params", "Key", "SCHEMA", "SCHEME_KEYS", "load_params", "for_target",
@@ -52,32 +53,29 @@ class Key:
     variants: Optional[dict] = None     # scheme.name: {choice: {key: Key}} of choice-dependent keys
 
 
-_KERNELS = ("auto", "cubic", "quintic", "wendland-c2", "wendland-c4", "wendland-c6")
+def _engine_key(d: dict) -> Key:
+    """A Key from one entry of the engine's settings tables (vesph._engine.settings() and schemes())."""
+    check = None
+    if "range" in d:
+        lo, lo_closed, hi, hi_closed = (int(v) if isinstance(v, float) and v.is_integer() else v
+                                        for v in d["range"])
+        check = _bound(lo, hi, lo_closed=lo_closed, hi_closed=hi_closed)
+    return Key(d["type"], d["default"], d["doc"], choices=tuple(d["choices"]) if "choices" in d else None,
+               check=check, allow_inf=d["allow_inf"], bool_as=tuple(d["bool_words"]) if d["bool_words"] else None)
 
+
+#: the engine's schemes (name, summary, weight, default_kernel, keys), in its order: crates/vesph-core/src/scheme/catalogue.rs
+SCHEMES: Dict[str, dict] = {s["name"]: s for s in _engine.schemes()}
+
+#: each scheme's own keys (scheme.KEY), from the engine's tables
 SCHEME_KEYS: Dict[str, Dict[str, Key]] = {
-    "ssph": {},
-    "disph": {},
-    "pa": {
-        "alpha": Key("float", 0.25, "the exponent alpha of y = p^alpha (formulations.md §3); 1 is DISPH, 1/gamma pressure-entropy SPH", check=_bound(0, 1)),
-        "z_update": Key("str", "iterate", "how Z is updated each step: solved by fixed-point iteration, "
-                        "or evolved in time", choices=("iterate", "evolve")),
-        "tolerance": Key("float", 1e-6, "convergence tolerance of the Z iteration, max|sum Z W / y - 1|; not below about hydro.h_tolerance, which sets its noise floor", check=_bound(0)),
-        "max_iterations": Key("int", 200, "maximum number of Z iterations per step", check=_bound(0)),
-        "resync_every": Key("int", 10, "evolve mode: re-synchronise Z by iteration every N steps", check=_bound(0)),
-        "relaxation": Key("str", "log", "log-space under-relaxation of the fixed-point iteration, "
-                          "formulations.md §3", choices=("log", "plain")),
-    },
-    "volume": {
-        "solver": Key("str", "sor", "volume-element solver: successive over-relaxation or conjugate gradient",
-                      choices=("sor", "cg")),
-        "omega": Key("float", 1.0, "SOR relaxation factor", check=_bound(0, 2, hi_closed=False)),
-        "sweeps": Key("int", 2, "solver sweeps (or CG iterations) every step", check=_bound(0)),
-        "max_sweeps": Key("int", 100, "sweeps go on past `sweeps` until the residual is below `tolerance`, "
-                          "up to this many; then the run stops", check=_bound(0)),
-        "tolerance": Key("float", 1e-3, "largest accepted residual max_i |sum_j V_j W_ij - 1|", check=_bound(0)),
-        "h_mode": Key("str", "adaptive", "adaptive or constant smoothing lengths", choices=("adaptive", "constant")),
-    },
-}
+    name: {k["name"]: _engine_key(k) for k in s["keys"]} for name, s in SCHEMES.items()}
+
+
+def scheme_info(name: str) -> dict:
+    """The engine's description of scheme `name` (see SCHEMES)."""
+    return SCHEMES[name]
+
 
 SCHEMA: Dict[str, Dict[str, Key]] = {
     "problem": {
@@ -91,13 +89,7 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
     },
     "time": {
         "end": Key("float", 0.2, "end time of the run", check=_bound(0)),
-        "cfl": Key("float", 0.3, "Courant factor of the time step", check=_bound(0, 1)),
         "max_steps": Key("int", 10000000, "stop after this many steps", check=_bound(0)),
-        "dt_max": Key("float", math.inf, "upper limit on the time step", check=_bound(0), allow_inf=True),
-        "individual_steps": Key("bool", False, "individual time steps in power-of-two bins (only active particles "
-                                "are updated); a step then counts one cycle between synchronisation points"),
-        "limiter": Key("bool", True, "Saitoh & Makino (2009) limiter on individual steps: no step more than 4x a "
-                       "neighbour's, and sleeping neighbours woken when a shock arrives"),
     },
     "output": {
         "dir": Key("str", "out", "output directory"),
@@ -120,33 +112,18 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
                          "0 = no per-step printing",
                          check=_bound(0, lo_closed=True)),
     },
-    "hydro": {
-        "gamma": Key("float", 5.0 / 3.0, "adiabatic index (default 5/3)", check=_bound(1)),
-        "kernel": Key("str", "auto", "smoothing kernel; auto = cubic for ssph/disph/pa, wendland-c2 for volume",
-                      choices=_KERNELS),
-        "eta": Key("float", 1.2348, "h = eta V^(1/D); 1.2348 with the cubic spline gives 48 nominal "
-                   "neighbours in 3-D as in SWIFT", check=_bound(0)),
-        "h_tolerance": Key("float", 1e-6, "relative tolerance of the smoothing-length iteration", check=_bound(0)),
-        "h_max_iterations": Key("int", 50, "maximum smoothing-length iterations", check=_bound(0)),
-        "eos": Key("str", "ideal", "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas "
-                   "p = (gamma-1) rho u - gamma p_inf", choices=("ideal", "stiffened")),
-        "p_inf": Key("float", 0.0, "stiffened gas: the stiffening pressure p_inf", check=_bound(0, lo_closed=True)),
-    },
-    "viscosity": {
-        "alpha": Key("float", 1.0, "artificial viscosity strength", check=_bound(0, lo_closed=True)),
-        "beta": Key("float", 3.0, "v_sig = c_i + c_j - beta w_ij, Monaghan 1997", check=_bound(0, lo_closed=True)),
-        "balsara": Key("str", "auto", "Balsara shear switch; auto = on in 2-D and 3-D, off in 1-D; "
-                       "true/false mean on/off", choices=("auto", "on", "off"), bool_as=("off", "on")),
-    },
-    "run": {
-        "threads": Key("int", 0, "worker threads; 0 = all cores; a value above the cores available to the "
-                       "process is capped at them, with a warning", check=_bound(0, lo_closed=True)),
-    },
-    "scheme": {
-        "name": Key("str", "disph", "SPH formulation; the other scheme keys depend on it",
-                    choices=tuple(SCHEME_KEYS), variants=SCHEME_KEYS),
-    },
+    # hydro, viscosity, run and scheme: the engine's settings table, added below
 }
+
+# the engine's own keys (crates/vesph-core/src/sim/config.rs), each written there once
+for _d in _engine.settings():
+    if _d["public"]:
+        _section, _key = _d["name"].split(".")
+        SCHEMA.setdefault(_section, {})[_key] = _engine_key(_d)
+SCHEMA = {sec: SCHEMA[sec] for sec in ("problem", "initial_conditions", "time", "output", "hydro", "viscosity",
+                                         "run", "scheme")}
+SCHEMA["scheme"]["name"] = Key("str", SCHEMA["scheme"]["name"].default, SCHEMA["scheme"]["name"].doc,
+                               choices=tuple(SCHEME_KEYS), variants=SCHEME_KEYS)
 
 
 #: keys that were removed: dotted -> (their old default, why). Files written before (parameters_used.yml,
@@ -495,5 +472,40 @@ def markdown_reference() -> str:
     return "\n".join(out)
 
 
+_BEGIN = "<!-- scheme settings: generated by `python -m vesph.params --scheme-docs docs/schemes` from the " \
+         "engine's table; do not edit by hand -->"
+_END = "<!-- end of scheme settings -->"
+
+
+def scheme_settings_block(name: str) -> str:
+    """The generated table of scheme `name`'s own keys, between markers (for docs/schemes/NAME.md)."""
+    return "\n".join([_BEGIN, ""] + _table(SCHEME_KEYS[name], "scheme.") + ["", _END])
+
+
+def update_scheme_docs(directory) -> list:
+    """Rewrites the settings block of docs/schemes/NAME.md for every scheme with keys; returns the
+    files changed. A page without the markers is refused (add them where the table belongs)."""
+    changed = []
+    for name, keys in SCHEME_KEYS.items():
+        if not keys:
+            continue
+        page = Path(directory) / f"{name}.md"
+        text = page.read_text(encoding="utf-8")
+        if _BEGIN not in text or _END not in text:
+            raise ValueError(f"{page} has no generated settings block (the markers {_BEGIN!r} ... {_END!r})")
+        a, b = text.index(_BEGIN), text.index(_END) + len(_END)
+        new = text[:a] + scheme_settings_block(name) + text[b:]
+        if new != text:
+            page.write_text(new, encoding="utf-8")
+            changed.append(page)
+    return changed
+
+
 if __name__ == "__main__":
-    print(markdown_reference(), end="")
+    import sys
+
+    if sys.argv[1:2] == ["--scheme-docs"] and len(sys.argv) == 3:
+        for page in update_scheme_docs(sys.argv[2]):
+            print(f"updated {page}")
+    else:
+        print(markdown_reference(), end="")

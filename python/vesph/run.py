@@ -18,7 +18,7 @@ from . import problems
 from .analysis import profile_l1, tube_fields
 from .atomic import append_text, write_text
 from .errors import InputError, MaxStepsReached
-from .params import Params, capped_threads
+from .params import Params, capped_threads, scheme_info
 from .problems.base import Problem
 from .snapshot import read_snapshot, snapshot_path, write_distributed_snapshot, write_snapshot
 
@@ -30,36 +30,22 @@ def _engine_module():
 
 
 def kernel_for(params: Params) -> str:
-    """hydro.kernel, with 'auto' resolved: Wendland C2 for the volume scheme, else cubic."""
+    """hydro.kernel, with 'auto' resolved to the scheme's own kernel (the engine's scheme list)."""
     k = params["hydro.kernel"]
     if k == "auto":
-        return "wendland-c2" if params["scheme.name"] == "volume" else "cubic"
+        return scheme_info(params["scheme.name"])["default_kernel"]
     return k
 
 
 def engine_options(params: Params, dim: int) -> dict:
-    """The engine's keyword arguments from the parameters."""
-    balsara = params["viscosity.balsara"]
-    scheme_options = {k: v for k, v in params.section("scheme").items() if k != "name"}
-    return dict(
-        scheme_options=scheme_options,
-        eos=params["hydro.eos"],
-        p_inf=params["hydro.p_inf"],
-        scheme=params["scheme.name"],
-        kernel=kernel_for(params),
-        gamma=params["hydro.gamma"],
-        eta=params["hydro.eta"],
-        h_tolerance=params["hydro.h_tolerance"],
-        h_max_iterations=params["hydro.h_max_iterations"],
-        visc_alpha=params["viscosity.alpha"],
-        visc_beta=params["viscosity.beta"],
-        balsara=(dim > 1) if balsara == "auto" else balsara == "on",
-        cfl=params["time.cfl"],
-        dt_max=params["time.dt_max"],
-        individual_steps=params["time.individual_steps"],
-        limiter=params["time.limiter"],
-        threads=capped_threads(params["run.threads"]),
-    )
+    """The engine's settings (``section.key`` -> value) from the parameters: every key of the
+    engine's settings table (vesph._engine.settings()) and the scheme's own keys."""
+    from ._engine import settings
+
+    out = {k["name"]: params[k["name"]] for k in settings() if k["public"]}
+    out.update({f"scheme.{k}": v for k, v in params.section("scheme").items() if k != "name"})
+    out["run.threads"] = capped_threads(params["run.threads"])
+    return out
 
 
 def _as_array(name: str, a, dtype=np.float64) -> np.ndarray:
@@ -89,7 +75,7 @@ def make_engine(problem: Problem, params: Params):
         _as_array("internal energies", problem.internal_energies).reshape(-1),
         [float(v) for v in problem.box_lo], [float(v) for v in problem.box_hi],
         [bool(v) for v in problem.periodic],
-        h=h, **engine_options(params, d),
+        h=h, settings=engine_options(params, d),
     )
     if problem.time:
         # a restart from a snapshot: the clock starts at the snapshot's time

@@ -496,5 +496,5 @@ class Simulation:
         return write_engine_snapshot(path, self.engine, self.problem, self.params, flat)
 
     def engine_options(self) -> dict:
-        """The keyword arguments the engine was built with (vesph.run.engine_options)."""
+        """The settings the engine was built with (section.key -> value; vesph.run.engine_options)."""
         return engine_options(self.params, self.dim)

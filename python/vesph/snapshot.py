@@ -112,21 +112,29 @@ def _pad3(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def _quantity_units(dim: int) -> dict:
+    """Unit exponents {M, L, t} of the quantities the engine builds weights from (vesph.params.SCHEMES)."""
+    return {"mass": {"M": 1.0}, "thermal_energy": {"M": 1.0, "L": 2.0, "t": -2.0},
+            "pressure": {"M": 1.0, "L": 2.0 - dim, "t": -2.0}, "volume": {"L": float(dim)}}
+
+
 def _weight_units(scheme: str, dim: int, params: dict) -> Optional[dict]:
-    """Unit exponents of the weight Z (docs/formulations.md §1), or None when unknown."""
-    pressure = {"M": 1.0, "L": 2.0 - dim, "t": -2.0}
-    if scheme == "ssph":
-        return {"M": 1.0}
-    if scheme == "disph":
-        return {"M": 1.0, "L": 2.0, "t": -2.0}                 # Z = U = m u
-    if scheme == "volume":
-        return {"L": float(dim)}                               # Z = V
-    if scheme == "pa" and params.get("scheme.alpha") is not None:
-        a = float(params["scheme.alpha"])                      # Z = y V with y = p^alpha
-        z = {k: a * v for k, v in pressure.items()}
-        z["L"] += dim
-        return z
-    return None
+    """Unit exponents of the weight Z = Π quantity^power as the engine describes it (formulations.md §1),
+    or None when unknown (a scheme this build lacks, or a power set by a setting not recorded)."""
+    from .params import SCHEMES
+
+    if scheme not in SCHEMES:
+        return None
+    units = _quantity_units(dim)
+    z: dict = {}
+    for quantity, power in SCHEMES[scheme]["weight"].items():
+        if isinstance(power, str):              # a setting's value, e.g. pa's alpha
+            power = params.get(f"scheme.{power}")
+            if power is None:
+                return None
+        for k, e in units[quantity].items():
+            z[k] = z.get(k, 0.0) + float(power) * e
+    return z
 
 
 def _dataset_units(dim: int, scheme: str, params: dict) -> dict:

@@ -23,10 +23,12 @@ from typing import Optional
 import numpy as np
 
 from . import __version__, problems
-from .params import for_target, scheme_spec_overrides
+from .params import SCHEME_KEYS, SCHEMES, for_target, scheme_spec_overrides
 from .snapshot import read_snapshot
 
-DEFAULT_SCHEMES = ("ssph", "disph", "pa:0.25", "volume")
+#: every scheme the engine has, each at its defaults (pa labelled by its default alpha)
+DEFAULT_SCHEMES = tuple(f"{n}:{SCHEME_KEYS[n]['alpha'].default:g}" if "alpha" in SCHEME_KEYS[n] else n
+                        for n in SCHEMES)
 
 
 @dataclass

@@ -20,6 +20,7 @@ pub mod kernel;
 pub mod limiter;
 pub mod particles;
 pub mod scheme;
+pub mod settings;
 pub mod sfc;
 pub mod sim;
 pub mod smoothing;

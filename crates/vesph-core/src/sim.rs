@@ -5,6 +5,7 @@
 //! The integrator knows nothing of the scheme: it asks the scheme for
 //! volumes, and the shared force pass for accelerations and heating.
 
+mod config;
 mod individual;
 
 use std::sync::atomic::AtomicU64;
@@ -22,6 +23,7 @@ use crate::ghosts::GhostLayer;
 use crate::kernel::{Kernel, KernelKind};
 use crate::particles::Particles;
 use crate::scheme::{DensityPass, Scheme, SchemeChoice, VolumeReport};
+use crate::settings::Settings;
 use crate::sfc;
 use crate::smoothing::{Reach, SmoothingSettings};
 use crate::viscosity::Viscosity;
@@ -87,31 +89,33 @@ pub struct Config {
 }
 
 impl Default for Config {
+    /// The defaults of the settings table (`sim/config.rs`).
     fn default() -> Self {
         Config {
             scheme: SchemeChoice::Disph,
             kernel: KernelKind::CubicSpline,
-            gamma: 5.0 / 3.0,
+            gamma: f64::NAN,
             eos: EosChoice::Ideal,
             smoothing: SmoothingSettings {
-                eta: 1.2348,
-                tolerance: 1e-6,
-                max_iterations: 50,
+                eta: f64::NAN,
+                tolerance: f64::NAN,
+                max_iterations: 0,
                 fixed_h: false,
             },
             viscosity: Viscosity {
-                alpha: 1.0,
-                beta: 3.0,
-                balsara: true,
+                alpha: f64::NAN,
+                beta: f64::NAN,
+                balsara: false,
             },
-            cfl: 0.3,
+            cfl: f64::NAN,
             fixed_dt: None,
-            dt_max: f64::INFINITY,
+            dt_max: f64::NAN,
             threads: 0,
-            resort_every: 32,
+            resort_every: 0,
             individual_steps: false,
-            limiter: true,
+            limiter: false,
         }
+        .with_defaults()
     }
 }
 
@@ -240,46 +244,6 @@ fn check_finite_positive(name: &str, values: &[f64], ids: &[u64]) -> Result<()> 
 }
 
 /// Checks the settings for values the engine cannot use.
-fn validate_config(c: &Config) -> Result<()> {
-    c.scheme.validate()?;
-    if !(c.gamma.is_finite() && c.gamma > 1.0) {
-        return Err(Error::invalid(format!(
-            "hydro.gamma must be > 1, got {}",
-            c.gamma
-        )));
-    }
-    if !(c.smoothing.eta.is_finite() && c.smoothing.eta > 0.0) {
-        return Err(Error::invalid(format!(
-            "hydro.eta must be > 0, got {}",
-            c.smoothing.eta
-        )));
-    }
-    if !(c.cfl > 0.0 && c.cfl <= 1.0) {
-        return Err(Error::invalid(format!(
-            "time.cfl must be in (0, 1], got {}",
-            c.cfl
-        )));
-    }
-    if let Some(dt) = c.fixed_dt {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::invalid(format!(
-                "fixed time step must be > 0, got {dt}"
-            )));
-        }
-    }
-    if c.individual_steps && c.fixed_dt.is_some() {
-        return Err(Error::invalid(
-            "a fixed time step and individual time steps exclude each other",
-        ));
-    }
-    if !(c.viscosity.alpha >= 0.0 && c.viscosity.beta >= 0.0) {
-        return Err(Error::invalid(
-            "viscosity.alpha and viscosity.beta must be >= 0",
-        ));
-    }
-    Ok(())
-}
-
 impl<const D: usize> Simulation<D> {
     /// Validates the initial conditions, orders them along the space-filling
     /// curve and computes the first volumes and forces.
@@ -290,7 +254,7 @@ impl<const D: usize> Simulation<D> {
     /// As [`Self::new`], on the ranks of `comm`: every rank passes the same
     /// (whole) initial conditions and keeps its own stretch of the curve.
     pub fn with_comm(ic: InitialState<D>, config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
-        validate_config(&config)?;
+        config.validate()?;
         let n = ic.position.len();
         if n == 0 {
             return Err(Error::invalid("the initial conditions hold no particles"));

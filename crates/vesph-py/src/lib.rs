@@ -5,16 +5,14 @@
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict};
 
-use vesph_core::eos::EosChoice;
 use vesph_core::error::{Error, ErrorKind};
 use vesph_core::geometry::SimBox;
 use vesph_core::kernel::{Kernel, KernelKind};
-use vesph_core::scheme::{Relaxation, SchemeChoice, VolumeSolver, ZUpdate};
+use vesph_core::scheme::{Power, SCHEMES};
+use vesph_core::settings::{Default as KeyDefault, Key, Rule, Settings, Value};
 use vesph_core::sim::{Config, InitialState, Simulation};
-use vesph_core::smoothing::SmoothingSettings;
-use vesph_core::viscosity::Viscosity;
 
 /// The engine's error as the matching `vesph.errors` exception (which keeps
 /// ValueError or RuntimeError as its base).
@@ -57,107 +55,110 @@ macro_rules! dispatch {
 
 /// The scheme `name` with its own settings from `options` (the parameter
 /// file's `scheme:` keys other than `name`); missing keys keep their defaults.
-fn scheme_choice(name: &str, options: Option<&Bound<'_, PyDict>>) -> PyResult<SchemeChoice> {
-    let mut choice = SchemeChoice::from_name(name).map_err(PyValueError::new_err)?;
-    let Some(opts) = options else {
-        return Ok(choice);
+/// The engine's value of setting `key` from a Python object, by the key's type.
+fn setting_value(key: &Key, name: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
+    let wrong = || {
+        PyErr::from(to_py(Error::invalid(format!(
+            "{name} must be {}, got {v}",
+            key.kind()
+        ))))
     };
-    let get = |key: &str| -> PyResult<Option<Bound<'_, PyAny>>> { opts.get_item(key) };
-    let bad =
-        |key: &str, v: &str| PyValueError::new_err(format!("scheme.{key}: unknown value '{v}'"));
-    let known: &[&str] = match &mut choice {
-        SchemeChoice::PressurePower(s) => {
-            if let Some(v) = get("alpha")? {
-                s.alpha = v.extract()?;
-            }
-            if let Some(v) = get("tolerance")? {
-                s.tolerance = v.extract()?;
-            }
-            if let Some(v) = get("max_iterations")? {
-                s.max_iterations = v.extract()?;
-            }
-            let resync: u64 = match get("resync_every")? {
-                Some(v) => v.extract()?,
-                None => 10,
-            };
-            if let Some(v) = get("z_update")? {
-                let v: String = v.extract()?;
-                s.z_update = match v.as_str() {
-                    "iterate" => ZUpdate::Iterate,
-                    "evolve" => ZUpdate::Evolve {
-                        resync_every: resync,
-                    },
-                    _ => return Err(bad("z_update", &v)),
-                };
-            }
-            if let Some(v) = get("relaxation")? {
-                let v: String = v.extract()?;
-                s.relaxation = match v.as_str() {
-                    "log" => Relaxation::Log,
-                    "plain" => Relaxation::Plain,
-                    _ => return Err(bad("relaxation", &v)),
-                };
-            }
-            &[
-                "alpha",
-                "tolerance",
-                "max_iterations",
-                "resync_every",
-                "z_update",
-                "relaxation",
-            ]
+    Ok(match key.default {
+        KeyDefault::Float(_) if !v.is_instance_of::<PyBool>() => {
+            Value::Float(v.extract().map_err(|_| wrong())?)
         }
-        SchemeChoice::Volume(s) => {
-            let omega: f64 = match get("omega")? {
-                Some(v) => v.extract()?,
-                None => 1.0,
-            };
-            s.solver = VolumeSolver::Sor { omega };
-            if let Some(v) = get("solver")? {
-                let v: String = v.extract()?;
-                s.solver = match v.as_str() {
-                    "sor" => VolumeSolver::Sor { omega },
-                    "cg" => VolumeSolver::Cg,
-                    _ => return Err(bad("solver", &v)),
-                };
-            }
-            if let Some(v) = get("sweeps")? {
-                s.sweeps = v.extract()?;
-            }
-            if let Some(v) = get("max_sweeps")? {
-                s.max_sweeps = v.extract()?;
-            }
-            if let Some(v) = get("tolerance")? {
-                s.tolerance = v.extract()?;
-            }
-            if let Some(v) = get("h_mode")? {
-                let v: String = v.extract()?;
-                s.constant_h = match v.as_str() {
-                    "constant" => true,
-                    "adaptive" => false,
-                    _ => return Err(bad("h_mode", &v)),
-                };
-            }
-            &[
-                "omega",
-                "solver",
-                "sweeps",
-                "max_sweeps",
-                "tolerance",
-                "h_mode",
-            ]
+        KeyDefault::Int(_) if !v.is_instance_of::<PyBool>() => {
+            Value::Int(v.extract().map_err(|_| wrong())?)
         }
-        _ => &[],
+        KeyDefault::Bool(_) if v.is_instance_of::<PyBool>() => Value::Bool(v.extract()?),
+        KeyDefault::Text(_) => Value::Text(v.extract().map_err(|_| wrong())?),
+        _ => return Err(wrong()),
+    })
+}
+
+/// The `(key, value)` settings of a Python dict, each converted by its table key.
+fn settings_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, Value)>> {
+    let Some(d) = d else {
+        return Ok(Vec::new());
     };
-    for key in opts.keys() {
-        let key: String = key.extract()?;
-        if !known.contains(&key.as_str()) {
-            return Err(PyValueError::new_err(format!(
-                "scheme.{key} is not a setting of scheme {name}"
-            )));
-        }
+    let scheme_keys: Vec<&Key> = SCHEMES.iter().flat_map(|s| s.keys.iter()).collect();
+    let mut out = Vec::with_capacity(d.len());
+    for (k, v) in d.iter() {
+        let name: String = k.extract()?;
+        let key = match name.strip_prefix("scheme.").filter(|s| *s != "name") {
+            Some(own) => scheme_keys.iter().copied().find(|key| key.name == own),
+            None => Config::KEYS.iter().find(|key| key.name == name),
+        };
+        // an unknown key is named by Config::from_settings
+        let value = match key {
+            Some(key) => setting_value(key, &name, &v)?,
+            None => Value::Bool(false),
+        };
+        out.push((name, value));
     }
-    Ok(choice)
+    Ok(out)
+}
+
+/// A settings key as a Python dict: name, type, default, doc and bounds.
+fn key_dict<'py>(py: Python<'py>, key: &Key) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("name", key.name)?;
+    let (kind, default): (&str, Bound<'py, PyAny>) = match key.default {
+        KeyDefault::Float(x) => ("float", x.into_pyobject(py)?.into_any()),
+        KeyDefault::Int(x) => ("int", x.into_pyobject(py)?.into_any()),
+        KeyDefault::Bool(x) => ("bool", PyBool::new(py, x).to_owned().into_any()),
+        KeyDefault::Text(x) => ("str", x.into_pyobject(py)?.into_any()),
+    };
+    d.set_item("type", kind)?;
+    d.set_item("default", default)?;
+    d.set_item("doc", key.doc)?;
+    match key.rule {
+        Rule::Any => {}
+        Rule::Range {
+            lo,
+            lo_closed,
+            hi,
+            hi_closed,
+        } => d.set_item("range", (lo, lo_closed, hi, hi_closed))?,
+        Rule::OneOf(words) => d.set_item("choices", words.to_vec())?,
+    }
+    d.set_item("allow_inf", key.allow_inf)?;
+    d.set_item("bool_words", key.bool_words)?;
+    d.set_item("public", key.public)?;
+    Ok(d)
+}
+
+/// The engine's settings table (every `section.key` of a run; see `settings()` of each scheme
+/// in `schemes()` for `scheme.KEY`).
+#[pyfunction]
+fn settings<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    Config::KEYS.iter().map(|k| key_dict(py, k)).collect()
+}
+
+/// Every scheme: name, summary, weight Z as {quantity: power} (a power given as a string is
+/// that setting's value), default kernel, and its own settings.
+#[pyfunction]
+fn schemes<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    SCHEMES
+        .iter()
+        .map(|s| {
+            let d = PyDict::new(py);
+            d.set_item("name", s.name)?;
+            d.set_item("summary", s.summary)?;
+            let weight = PyDict::new(py);
+            for (q, p) in s.weight {
+                match p {
+                    Power::Fixed(x) => weight.set_item(q.name(), *x)?,
+                    Power::Setting(k) => weight.set_item(q.name(), *k)?,
+                }
+            }
+            d.set_item("weight", weight)?;
+            d.set_item("default_kernel", s.default_kernel.name())?;
+            let keys: PyResult<Vec<_>> = s.keys.iter().map(|k| key_dict(py, k)).collect();
+            d.set_item("keys", keys?)?;
+            Ok(d)
+        })
+        .collect()
 }
 
 fn vectors<const D: usize>(name: &str, a: &PyReadonlyArray2<f64>) -> PyResult<Vec<[f64; D]>> {
@@ -223,18 +224,16 @@ struct Engine {
 
 #[pymethods]
 impl Engine {
-    /// Engine(dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *, h=None, ids=None, scheme="disph", kernel="cubic", gamma=5/3, eta=1.2348, h_tolerance=1e-6, h_max_iterations=50, visc_alpha=1.0, visc_beta=3.0, balsara=True, cfl=0.3, dt_max=inf, fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0, fixed_h=False, individual_steps=False, limiter=True)
+    /// Engine(dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *, h=None, ids=None, settings=None)
     ///
     /// positions and velocities are (N, dim) float64; internal_energies is the specific u.
+    /// `settings` maps `section.key` (and `scheme.KEY`) to values; see `settings()` and
+    /// `schemes()` for the keys, their defaults and bounds. Unknown keys are errors.
     #[new]
     #[pyo3(signature = (dim, positions, velocities, masses, internal_energies, box_lo, box_hi, periodic, *,
-        h=None, ids=None, scheme="disph", kernel="cubic", gamma=5.0/3.0, eta=1.2348, h_tolerance=1e-6,
-        h_max_iterations=50, visc_alpha=1.0, visc_beta=3.0, balsara=true, cfl=0.3, dt_max=f64::INFINITY,
-        fixed_dt=None, threads=0, scheme_options=None, eos="ideal", p_inf=0.0, fixed_h=false,
-        individual_steps=false, limiter=true))]
+        h=None, ids=None, settings=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        py: Python<'_>,
         dim: usize,
         positions: PyReadonlyArray2<f64>,
         velocities: PyReadonlyArray2<f64>,
@@ -245,64 +244,9 @@ impl Engine {
         periodic: Vec<bool>,
         h: Option<PyReadonlyArray1<f64>>,
         ids: Option<PyReadonlyArray1<u64>>,
-        scheme: &str,
-        kernel: &str,
-        gamma: f64,
-        eta: f64,
-        h_tolerance: f64,
-        h_max_iterations: usize,
-        visc_alpha: f64,
-        visc_beta: f64,
-        balsara: bool,
-        cfl: f64,
-        dt_max: f64,
-        fixed_dt: Option<f64>,
-        threads: usize,
-        scheme_options: Option<Bound<'_, PyDict>>,
-        eos: &str,
-        p_inf: f64,
-        fixed_h: bool,
-        individual_steps: bool,
-        limiter: bool,
+        settings: Option<Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let eos = match eos {
-            "ideal" => EosChoice::Ideal,
-            "stiffened" if p_inf.is_finite() && p_inf >= 0.0 => EosChoice::Stiffened { p_inf },
-            "stiffened" => {
-                return Err(PyValueError::new_err(format!(
-                    "hydro.p_inf must be >= 0, got {p_inf}"
-                )))
-            }
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "hydro.eos: unknown equation of state '{other}'"
-                )))
-            }
-        };
-        let config = Config {
-            scheme: scheme_choice(scheme, scheme_options.as_ref())?,
-            eos,
-            kernel: KernelKind::from_name(kernel).map_err(PyValueError::new_err)?,
-            gamma,
-            smoothing: SmoothingSettings {
-                eta,
-                tolerance: h_tolerance,
-                max_iterations: h_max_iterations,
-                fixed_h,
-            },
-            viscosity: Viscosity {
-                alpha: visc_alpha,
-                beta: visc_beta,
-                balsara,
-            },
-            cfl,
-            fixed_dt,
-            dt_max,
-            threads,
-            individual_steps,
-            limiter,
-            ..Config::default()
-        };
+        let config = Config::from_settings(dim, &settings_of(settings.as_ref())?).map_err(to_py)?;
         let args = (
             &positions,
             &velocities,
@@ -327,7 +271,6 @@ impl Engine {
                 )))
             }
         };
-        let _ = py;
         Ok(Engine { inner })
     }
 
@@ -615,7 +558,10 @@ fn kernel_values<'py>(
             "kernel dimension must be 1, 2 or 3, got {dim}"
         )));
     }
-    let kernel = Kernel::new(KernelKind::from_name(name).map_err(PyValueError::new_err)?, dim);
+    let kernel = Kernel::new(
+        KernelKind::from_name(name).map_err(PyValueError::new_err)?,
+        dim,
+    );
     let (r, h) = (r.as_slice()?, h.as_slice()?);
     if r.len() != h.len() {
         return Err(PyValueError::new_err(format!(
@@ -667,6 +613,8 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
     m.add_function(wrap_pyfunction!(mpi_compiled, m)?)?;
     m.add_function(wrap_pyfunction!(kernel_values, m)?)?;
+    m.add_function(wrap_pyfunction!(settings, m)?)?;
+    m.add_function(wrap_pyfunction!(schemes, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_init, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_finalize, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_rank_size, m)?)?;

@@ -6,12 +6,14 @@
 //! and energy loops in [`crate::force`] are shared, and the integrator never
 //! knows which scheme runs.
 
+mod catalogue;
 mod disph;
 mod pa;
 mod ssph;
 mod volume;
 mod volume_matrix;
 
+pub use catalogue::{Power, Quantity, SchemeInfo, SCHEMES};
 pub use disph::Disph;
 pub use pa::{PaSettings, PressurePower, Relaxation, ZUpdate};
 pub use ssph::Ssph;
@@ -180,9 +182,13 @@ impl SchemeChoice {
             "disph" => Ok(SchemeChoice::Disph),
             "pa" => Ok(SchemeChoice::PressurePower(PaSettings::default())),
             "volume" => Ok(SchemeChoice::Volume(VolumeSettings::default())),
-            other => Err(format!(
-                "unknown scheme '{other}' (known: ssph, disph, pa, volume)"
-            )),
+            other => {
+                let known: Vec<&str> = SCHEMES.iter().map(|s| s.name).collect();
+                Err(format!(
+                    "unknown scheme '{other}' (known: {})",
+                    known.join(", ")
+                ))
+            }
         }
     }
 

@@ -21,6 +21,7 @@ use super::{DensityPass, ForceForm, Scheme, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
 use crate::particles::Particles;
+use crate::settings::Settings;
 
 /// How Z is obtained each step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,34 +53,23 @@ pub struct PaSettings {
 }
 
 impl Default for PaSettings {
+    /// The defaults of the key table (`scheme/catalogue.rs`).
     fn default() -> Self {
         PaSettings {
-            alpha: 0.25,
+            alpha: f64::NAN,
             z_update: ZUpdate::Iterate,
-            tolerance: 1e-6,
-            max_iterations: 200,
+            tolerance: f64::NAN,
+            max_iterations: 0,
             relaxation: Relaxation::Log,
         }
+        .with_defaults()
     }
 }
 
 impl PaSettings {
+    /// Checks every setting against its key's rule.
     pub fn validate(&self) -> Result<()> {
-        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
-            return Err(Error::invalid(format!(
-                "scheme.alpha must be in (0, 1], got {}",
-                self.alpha
-            )));
-        }
-        if !(self.tolerance > 0.0) || self.max_iterations == 0 {
-            return Err(Error::invalid(
-                "scheme.tolerance must be > 0 and scheme.max_iterations > 0",
-            ));
-        }
-        if let ZUpdate::Evolve { resync_every: 0 } = self.z_update {
-            return Err(Error::invalid("scheme.resync_every must be > 0"));
-        }
-        Ok(())
+        self.check_all()
     }
 }
 

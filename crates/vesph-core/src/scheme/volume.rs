@@ -23,6 +23,7 @@ use crate::colour::ColourCells;
 use crate::eos::EquationOfState;
 use crate::error::{Error, ErrorKind, Result};
 use crate::particles::Particles;
+use crate::settings::Settings;
 
 /// The linear solver.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,33 +50,28 @@ pub struct VolumeSettings {
 }
 
 impl Default for VolumeSettings {
+    /// The defaults of the key table (`scheme/catalogue.rs`).
     fn default() -> Self {
         VolumeSettings {
-            solver: VolumeSolver::Sor { omega: 1.0 },
-            sweeps: 2,
-            max_sweeps: 100,
-            tolerance: 1e-3,
+            solver: VolumeSolver::Cg,
+            sweeps: 0,
+            max_sweeps: 0,
+            tolerance: f64::NAN,
             constant_h: false,
         }
+        .with_defaults()
     }
 }
 
 impl VolumeSettings {
+    /// Checks every setting against its key's rule, and that `sweeps` ≤ `max_sweeps`.
     pub fn validate(&self) -> Result<()> {
-        if let VolumeSolver::Sor { omega } = self.solver {
-            if !(omega > 0.0 && omega < 2.0) {
-                return Err(Error::invalid(format!(
-                    "scheme.omega must be in (0, 2), got {omega}"
-                )));
-            }
-        }
-        if self.sweeps == 0 || self.max_sweeps < self.sweeps {
-            return Err(Error::invalid(
-                "scheme.sweeps must be > 0 and no more than scheme.max_sweeps",
-            ));
-        }
-        if !(self.tolerance > 0.0) {
-            return Err(Error::invalid("scheme.tolerance must be > 0"));
+        self.check_all()?;
+        if self.max_sweeps < self.sweeps {
+            return Err(Error::invalid(format!(
+                "scheme.sweeps ({}) must be no more than scheme.max_sweeps ({})",
+                self.sweeps, self.max_sweeps
+            )));
         }
         Ok(())
     }

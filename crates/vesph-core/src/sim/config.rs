@@ -1,0 +1,367 @@
+//! The engine's settings table: every key of [`Config`] with its default,
+//! meaning and bounds, written once (see [`crate::settings`]).
+
+use super::Config;
+use crate::eos::EosChoice;
+use crate::error::{Error, Result};
+use crate::kernel::KernelKind;
+use crate::scheme::SchemeChoice;
+use crate::settings::{Default, Key, Rule, Settings, Value};
+
+/// A key for tests and programs, not the parameter file.
+const fn internal(name: &'static str, default: Default, rule: Rule, doc: &'static str) -> Key {
+    Key {
+        public: false,
+        ..Key::new(name, default, rule, doc)
+    }
+}
+
+const KERNELS: &[&str] = &[
+    "auto",
+    "cubic",
+    "quintic",
+    "wendland-c2",
+    "wendland-c4",
+    "wendland-c6",
+];
+
+impl Settings for Config {
+    const PREFIX: &'static str = "";
+    // scheme.name comes first: `hydro.kernel: auto` means the scheme's kernel
+    const KEYS: &'static [Key] = &[
+        Key::new(
+            "scheme.name",
+            Default::Text("disph"),
+            Rule::OneOf(&["ssph", "disph", "pa", "volume"]),
+            "SPH formulation; the other scheme keys depend on it",
+        ),
+        Key::new(
+            "hydro.gamma",
+            Default::Float(5.0 / 3.0),
+            Rule::above(1.0, false),
+            "adiabatic index (default 5/3)",
+        ),
+        Key::new(
+            "hydro.kernel",
+            Default::Text("auto"),
+            Rule::OneOf(KERNELS),
+            "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c2 for volume)",
+        ),
+        Key::new(
+            "hydro.eta",
+            Default::Float(1.2348),
+            Rule::above(0.0, false),
+            "h = eta V^(1/D); 1.2348 with the cubic spline gives 48 nominal neighbours in 3-D as in SWIFT",
+        ),
+        Key::new(
+            "hydro.h_tolerance",
+            Default::Float(1e-6),
+            Rule::above(0.0, false),
+            "relative tolerance of the smoothing-length iteration",
+        ),
+        Key::new(
+            "hydro.h_max_iterations",
+            Default::Int(50),
+            Rule::above(0.0, false),
+            "maximum smoothing-length iterations",
+        ),
+        Key::new(
+            "hydro.eos",
+            Default::Text("ideal"),
+            Rule::OneOf(&["ideal", "stiffened"]),
+            "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf",
+        ),
+        Key::new(
+            "hydro.p_inf",
+            Default::Float(0.0),
+            Rule::above(0.0, true),
+            "stiffened gas: the stiffening pressure p_inf",
+        ),
+        Key::new(
+            "viscosity.alpha",
+            Default::Float(1.0),
+            Rule::above(0.0, true),
+            "artificial viscosity strength",
+        ),
+        Key::new(
+            "viscosity.beta",
+            Default::Float(3.0),
+            Rule::above(0.0, true),
+            "v_sig = c_i + c_j - beta w_ij, Monaghan 1997",
+        ),
+        Key {
+            bool_words: Some(("off", "on")),
+            ..Key::new(
+                "viscosity.balsara",
+                Default::Text("auto"),
+                Rule::OneOf(&["auto", "on", "off"]),
+                "Balsara shear switch; auto = on in 2-D and 3-D, off in 1-D; true/false mean on/off",
+            )
+        },
+        Key::new(
+            "time.cfl",
+            Default::Float(0.3),
+            Rule::within(0.0, 1.0),
+            "Courant factor of the time step",
+        ),
+        Key {
+            allow_inf: true,
+            ..Key::new(
+                "time.dt_max",
+                Default::Float(f64::INFINITY),
+                Rule::above(0.0, false),
+                "upper limit on the time step",
+            )
+        },
+        Key::new(
+            "time.individual_steps",
+            Default::Bool(false),
+            Rule::Any,
+            "individual time steps in power-of-two bins (only active particles are updated); a step then \
+             counts one cycle between synchronisation points",
+        ),
+        Key::new(
+            "time.limiter",
+            Default::Bool(true),
+            Rule::Any,
+            "Saitoh & Makino (2009) limiter on individual steps: no step more than 4x a neighbour's, and \
+             sleeping neighbours woken when a shock arrives",
+        ),
+        Key::new(
+            "run.threads",
+            Default::Int(0),
+            Rule::above(0.0, true),
+            "worker threads; 0 = all cores; a value above the cores available to the process is capped at \
+             them, with a warning",
+        ),
+        internal(
+            "engine.fixed_dt",
+            Default::Float(0.0),
+            Rule::above(0.0, true),
+            "a fixed global step instead of the CFL condition (convergence tests); 0 = none",
+        ),
+        internal(
+            "engine.fixed_h",
+            Default::Bool(false),
+            Rule::Any,
+            "keep every h as given and only evaluate y (tests)",
+        ),
+        internal(
+            "engine.resort_every",
+            Default::Int(32),
+            Rule::above(0.0, false),
+            "re-sort the particles along the space-filling curve every this many steps",
+        ),
+    ];
+
+    fn get(&self, name: &str) -> Value {
+        let text = |t: &str| Value::Text(t.to_string());
+        match name {
+            "scheme.name" => text(self.scheme.info().name),
+            "hydro.gamma" => Value::Float(self.gamma),
+            "hydro.kernel" => text(self.kernel.name()),
+            "hydro.eta" => Value::Float(self.smoothing.eta),
+            "hydro.h_tolerance" => Value::Float(self.smoothing.tolerance),
+            "hydro.h_max_iterations" => Value::Int(self.smoothing.max_iterations as u64),
+            "hydro.eos" => text(match self.eos {
+                EosChoice::Ideal => "ideal",
+                EosChoice::Stiffened { .. } => "stiffened",
+            }),
+            "hydro.p_inf" => Value::Float(match self.eos {
+                EosChoice::Ideal => 0.0,
+                EosChoice::Stiffened { p_inf } => p_inf,
+            }),
+            "viscosity.alpha" => Value::Float(self.viscosity.alpha),
+            "viscosity.beta" => Value::Float(self.viscosity.beta),
+            "viscosity.balsara" => text(if self.viscosity.balsara { "on" } else { "off" }),
+            "time.cfl" => Value::Float(self.cfl),
+            "time.dt_max" => Value::Float(self.dt_max),
+            "time.individual_steps" => Value::Bool(self.individual_steps),
+            "time.limiter" => Value::Bool(self.limiter),
+            "run.threads" => Value::Int(self.threads as u64),
+            "engine.fixed_dt" => Value::Float(self.fixed_dt.unwrap_or(0.0)),
+            "engine.fixed_h" => Value::Bool(self.smoothing.fixed_h),
+            "engine.resort_every" => Value::Int(self.resort_every),
+            _ => unreachable!("no engine setting {name}"),
+        }
+    }
+
+    fn put(&mut self, name: &str, v: &Value) {
+        match name {
+            "scheme.name" => {
+                self.scheme =
+                    SchemeChoice::from_name(v.as_text()).expect("checked against the table")
+            }
+            "hydro.gamma" => self.gamma = v.as_f64(),
+            "hydro.kernel" => {
+                self.kernel = match v.as_text() {
+                    "auto" => self.scheme.info().default_kernel,
+                    k => KernelKind::from_name(k).expect("checked against the table"),
+                }
+            }
+            "hydro.eta" => self.smoothing.eta = v.as_f64(),
+            "hydro.h_tolerance" => self.smoothing.tolerance = v.as_f64(),
+            "hydro.h_max_iterations" => self.smoothing.max_iterations = v.as_u64() as usize,
+            "hydro.eos" => {
+                self.eos = match v.as_text() {
+                    "stiffened" => EosChoice::Stiffened { p_inf: 0.0 },
+                    _ => EosChoice::Ideal,
+                }
+            }
+            // only the stiffened gas has a p_inf
+            "hydro.p_inf" => {
+                if let EosChoice::Stiffened { p_inf } = &mut self.eos {
+                    *p_inf = v.as_f64();
+                }
+            }
+            "viscosity.alpha" => self.viscosity.alpha = v.as_f64(),
+            "viscosity.beta" => self.viscosity.beta = v.as_f64(),
+            // `auto` is on here; [`Config::from_settings`] turns it off in 1-D
+            "viscosity.balsara" => self.viscosity.balsara = v.as_text() != "off",
+            "time.cfl" => self.cfl = v.as_f64(),
+            "time.dt_max" => self.dt_max = v.as_f64(),
+            "time.individual_steps" => self.individual_steps = v.as_bool(),
+            "time.limiter" => self.limiter = v.as_bool(),
+            "run.threads" => self.threads = v.as_u64() as usize,
+            "engine.fixed_dt" => self.fixed_dt = Some(v.as_f64()).filter(|&dt| dt > 0.0),
+            "engine.fixed_h" => self.smoothing.fixed_h = v.as_bool(),
+            "engine.resort_every" => self.resort_every = v.as_u64(),
+            _ => unreachable!("no engine setting {name}"),
+        }
+    }
+}
+
+impl Config {
+    /// The configuration of a `dim`-dimensional run from `(key, value)`
+    /// settings: `section.key` for the engine's, `scheme.key` for the scheme's
+    /// own; the rest keep their defaults. Keys are applied in the tables'
+    /// order (so `scheme.name` comes before the scheme's own keys and before
+    /// `hydro.kernel: auto`); an unknown key, or one the scheme does not
+    /// have, is an error naming it.
+    pub fn from_settings(dim: usize, settings: &[(String, Value)]) -> Result<Config> {
+        let given = |name: &str| settings.iter().find(|(k, _)| k == name).map(|(_, v)| v);
+        for (k, _) in settings {
+            let scheme_key = k.strip_prefix("scheme.").filter(|s| *s != "name");
+            if scheme_key.is_none() && !Config::KEYS.iter().any(|key| key.name == k) {
+                return Err(Error::invalid(format!(
+                    "{k} is not a setting of the engine"
+                )));
+            }
+        }
+        let mut c = Config::default();
+        if let Some(v) = given("scheme.name") {
+            c.set("scheme.name", v)?;
+        }
+        // the scheme's own keys, in its table's order
+        let own = c.scheme.info().keys;
+        for (k, _) in settings {
+            if let Some(key) = k.strip_prefix("scheme.").filter(|s| *s != "name") {
+                if !own.iter().any(|o| o.name == key) {
+                    return Err(Error::invalid(format!(
+                        "scheme.{key} is not a setting of scheme {}",
+                        c.scheme.info().name
+                    )));
+                }
+            }
+        }
+        for key in own {
+            if let Some(v) = given(&format!("scheme.{}", key.name)) {
+                c.scheme.set(key.name, v)?;
+            }
+        }
+        for key in Config::KEYS.iter().filter(|k| k.name != "scheme.name") {
+            if let Some(v) = given(key.name) {
+                c.set(key.name, v)?;
+            }
+        }
+        let auto = |name: &str| given(name).is_none_or(|v| v.as_text() == "auto");
+        if auto("hydro.kernel") {
+            c.kernel = c.scheme.info().default_kernel;
+        }
+        if dim == 1 && auto("viscosity.balsara") {
+            // shear needs two dimensions
+            c.viscosity.balsara = false;
+        }
+        Ok(c)
+    }
+
+    /// Checks every setting against its key's rule, and the rules between keys.
+    pub fn validate(&self) -> Result<()> {
+        self.scheme.validate()?;
+        self.check_all()?;
+        if self.individual_steps && self.fixed_dt.is_some() {
+            return Err(Error::invalid(
+                "a fixed time step and individual time steps exclude each other",
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scheme::{PaSettings, VolumeSettings, VolumeSolver, ZUpdate};
+
+    fn set(k: &str, v: Value) -> (String, Value) {
+        (k.to_string(), v)
+    }
+
+    #[test]
+    fn defaults_are_the_tables_and_pass_their_own_rules() {
+        let c = Config::default();
+        for key in Config::KEYS {
+            let want = match key.name {
+                // `auto` resolves to the scheme's kernel and to the switch on
+                "hydro.kernel" => Value::Text("cubic".into()),
+                "viscosity.balsara" => Value::Text("on".into()),
+                _ => key.default.value(),
+            };
+            assert_eq!(c.get(key.name), want, "{}", key.name);
+        }
+        c.validate().unwrap();
+        PaSettings::default().validate().unwrap();
+        VolumeSettings::default().validate().unwrap();
+        assert_eq!(PaSettings::default().alpha, 0.25);
+        assert_eq!(
+            VolumeSettings::default().solver,
+            VolumeSolver::Sor { omega: 1.0 }
+        );
+    }
+
+    #[test]
+    fn settings_apply_in_table_order_and_unknown_keys_are_named() {
+        let c = Config::from_settings(
+            2,
+            &[
+                set("scheme.resync_every", Value::Int(5)),
+                set("scheme.z_update", Value::Text("evolve".into())),
+                set("hydro.gamma", Value::Float(1.4)),
+                set("scheme.name", Value::Text("pa".into())),
+            ],
+        )
+        .unwrap();
+        match &c.scheme {
+            SchemeChoice::PressurePower(s) => {
+                assert_eq!(s.z_update, ZUpdate::Evolve { resync_every: 5 })
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(c.gamma, 1.4);
+        assert!(c.viscosity.balsara, "auto is on in 2-D");
+        let v =
+            Config::from_settings(1, &[set("scheme.name", Value::Text("volume".into()))]).unwrap();
+        assert_eq!(
+            v.kernel,
+            KernelKind::WendlandC2,
+            "auto is the scheme's kernel"
+        );
+        assert!(!v.viscosity.balsara, "auto is off in 1-D");
+        let e = Config::from_settings(1, &[set("hydro.gama", Value::Float(1.4))]).unwrap_err();
+        assert_eq!(e.message, "hydro.gama is not a setting of the engine");
+        let e = Config::from_settings(1, &[set("scheme.alpha", Value::Float(0.1))]).unwrap_err();
+        assert_eq!(e.message, "scheme.alpha is not a setting of scheme disph");
+        let e = Config::from_settings(1, &[set("time.cfl", Value::Float(2.0))]).unwrap_err();
+        assert_eq!(e.message, "time.cfl must be in (0, 1], got 2");
+    }
+}
