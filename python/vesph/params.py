@@ -42,7 +42,7 @@ def _bound(lo, hi=math.inf, lo_closed=False, hi_closed=True):
 
 @dataclass(frozen=True)
 class Key:
-    """One parameter. ``type`` is "float", "int", "bool", "str" or "list[bool]"."""
+    """One parameter. ``type`` is "float", "int", "bool" or "str"."""
     type: str
     default: Any
     doc: str
@@ -64,7 +64,8 @@ def _engine_key(d: dict) -> Key:
                check=check, allow_inf=d["allow_inf"], bool_as=tuple(d["bool_words"]) if d["bool_words"] else None)
 
 
-#: the engine's schemes (name, summary, weight, default_kernel, keys), in its order: crates/vesph-core/src/scheme/catalogue.rs
+#: the engine's schemes (name, summary, weight, default_kernel, keys), in its order
+#: (crates/vesph-core/src/scheme/catalogue.rs)
 SCHEMES: Dict[str, dict] = {s["name"]: s for s in _engine.schemes()}
 
 #: each scheme's own keys (scheme.KEY), from the engine's tables
@@ -235,8 +236,7 @@ def _lookup(dotted: str, where: str, scheme: str) -> Key:
     raise ParameterError(f"{where}: unknown key '{dotted}'{hint}")
 
 
-_TYPE_NAMES = {"float": "a float", "int": "an int", "bool": "a bool", "str": "a string",
-               "list[bool]": "a list of bools"}
+_TYPE_NAMES = {"float": "a float", "int": "an int", "bool": "a bool", "str": "a string"}
 
 
 def _coerce(dotted: str, k: Key, v: Any, where: str, raw: Optional[str]) -> Any:
@@ -268,9 +268,6 @@ def _coerce(dotted: str, k: Key, v: Any, where: str, raw: Optional[str]) -> Any:
         if isinstance(v, bool) and k.bool_as:
             v = k.bool_as[v]
         if not isinstance(v, str):
-            bad()
-    elif k.type == "list[bool]":
-        if not isinstance(v, list) or not all(isinstance(x, bool) for x in v):
             bad()
     if k.choices is not None and v not in k.choices:
         fail(f"must be one of {', '.join(map(str, k.choices))}, got {v!r}")

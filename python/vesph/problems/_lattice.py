@@ -23,14 +23,6 @@ def min_image(d: np.ndarray, length) -> np.ndarray:
     return d - length * np.round(d / length)
 
 
-def wrap(x: np.ndarray, lo, hi) -> np.ndarray:
-    """x mapped into [lo, hi) per axis; guards against x == hi after rounding."""
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    y = lo + np.mod(x - lo, hi - lo)
-    return np.where(y >= hi, lo, y)
-
-
 def volumes(arrays: dict) -> np.ndarray:
     """Particle volumes: the arrays' "volumes" if present, else m / rho."""
     if arrays.get("volumes") is not None:
