@@ -31,7 +31,8 @@ use crate::smoothing::{self, Reach, SmoothingReport, SmoothingSettings};
 /// Which pairwise force law a scheme uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ForceForm {
-    /// the notes' symmetric form [37], [38]: m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij
+    /// the notes' symmetric form (formulations.md (F11), (F14); notes [37], [38]):
+    /// m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij
     VolumeElement,
     /// the Lagrangian standard SPH form with grad-h terms (Springel & Hernquist 2002)
     GradH,
@@ -111,7 +112,7 @@ impl<const D: usize> DensityPass<'_, D> {
         }
     }
 
-    /// Sets V = Z / y for every particle of the pass (notes [14]-[16]).
+    /// Sets V = Z / y for every particle of the pass (formulations.md (F3), notes [14]-[16]).
     pub fn volumes_from_weights(&mut self) {
         let p = &mut *self.parts;
         match self.active {

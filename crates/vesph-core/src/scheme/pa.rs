@@ -1,14 +1,16 @@
-//! The pressure-power scheme, y = p^α (formulations.md §3; notes [23]-[32]).
+//! The pressure-power scheme, y = p^α (formulations.md §3, (F23)-(F35); notes [23]-[32]).
 //!
 //! The weight is Z_i = y_i V_i with V_i = V(p = y_i^(1/α), U_i) from the
-//! equation of state; for the ideal gas Z_i = (γ-1) U_i y_i^(1-1/α) [29].
-//! Since y_i = Σ_j Z_j W_ij [30], Z is implicit. Two ways to get it:
+//! equation of state (formulations.md (F26), notes [29]); for the ideal gas
+//! Z_i = (γ-1) U_i y_i^(1-1/α) ((F24), [29]). Since y_i = Σ_j Z_j W_ij ((F2), [30]),
+//! Z is implicit. Two ways to get it:
 //!
-//! - `iterate`: the fixed point Z ← f(y_old, U), y ← Σ Z W [31], [32], with
-//!   log-space under-relaxation ln y ← (1-α) ln y_old + α ln Σ Z W, whose gain
+//! - `iterate`: the fixed point Z ← f(y_old, U), y ← Σ Z W ((F27), (F28); [31], [32]),
+//!   with log-space under-relaxation ln y ← (1-α) ln y_old + α ln Σ Z W (F29), whose gain
 //!   (1-α)(1-λ) < 1 converges for every 0 < α ≤ 1 where the plain iteration
 //!   (gain 1 - 1/α) diverges for α < 1/2;
-//! - `evolve`: dZ_i/dt = Z_i [(1-α)(∇·v)_i + α (dU_i/dt)/U_i] (from [23]-[27]),
+//! - `evolve`: dZ_i/dt = Z_i [(1-α)(∇·v)_i + α (dU_i/dt)/U_i] ((F35), from (F30)-(F34),
+//!   notes [23]-[27]),
 //!   re-synchronised by the iteration every `resync_every` steps.
 //!
 //! Two values of α need no iteration with the ideal gas: α = 1 is DISPH
@@ -129,7 +131,8 @@ impl PressurePower {
         }
     }
 
-    /// The fixed-point iteration [31], [32], from `smoothed` as the first y.
+    /// The fixed-point iteration (formulations.md (F27), (F28); notes [31], [32]), from
+    /// `smoothed` as the first y.
     fn iterate<const D: usize>(
         &mut self,
         pass: &mut DensityPass<'_, D>,
@@ -145,7 +148,7 @@ impl PressurePower {
             let p = &mut *pass.parts;
             let mut bad = None;
             for i in 0..n {
-                // Z_i = y_i V(p = y_i^(1/α), U_i)   [29], [31]
+                // Z_i = y_i V(p = y_i^(1/α), U_i)   formulations.md (F26), (F27); notes [29], [31]
                 let y = self.y_old[i];
                 let z = y * eos.volume_for_pressure(y.powf(1.0 / alpha), p.energy[i]);
                 if !(z.is_finite() && z > 0.0) {
@@ -169,7 +172,7 @@ impl PressurePower {
                     )));
                 }
             }
-            // y ← Σ_j Z_j W_ij with h_i = η (Z_i / y_i)^(1/D)   [32]
+            // y ← Σ_j Z_j W_ij with h_i = η (Z_i / y_i)^(1/D)   formulations.md (F28), notes [32]
             let relaxation = self.s.relaxation;
             let r = pass.smooth().map_err(|e| {
                 if e.wanted_reach().is_some() {
@@ -187,7 +190,7 @@ impl PressurePower {
                 residual = residual.max((y_sum / y_old - 1.0).abs());
                 p.volume[i] = p.weight[i] / y_sum;
                 self.y_old[i] = match self.s.relaxation {
-                    // ln y ← (1-α) ln y_old + α ln Σ Z W   (formulations.md §3)
+                    // ln y ← (1-α) ln y_old + α ln Σ Z W   (formulations.md (F29))
                     Relaxation::Log => y_old.powf(1.0 - alpha) * y_sum.powf(alpha),
                     Relaxation::Plain => y_sum,
                 };
@@ -313,7 +316,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                 // Z ∝ A^(1/γ): only viscous heating changes it
                 parts.evolved[i] * alpha * parts.viscous_heating[i] / parts.energy[i]
             } else {
-                // dZ/dt = Z [(1-α) ∇·v + α (dU/dt)/U]   (formulations.md §3)
+                // dZ/dt = Z [(1-α) ∇·v + α (dU/dt)/U]   (formulations.md (F35))
                 parts.evolved[i]
                     * ((1.0 - alpha) * parts.velocity_divergence[i]
                         + alpha * parts.heating[i] / parts.energy[i])

@@ -1,12 +1,12 @@
-//! The volume scheme, the α → 0 limit of y = p^α (formulations.md §4;
-//! notes [33]-[39]).
+//! The volume scheme, the α → 0 limit of y = p^α (formulations.md §4,
+//! (F36)-(F40); notes [33]-[39]).
 //!
 //! With y ≡ 1 the volumes solve the linear system
 //!
 //!   Σ_j V_j W_ij = 1  for every i,    A V = 1,  A_ij = ½[W(r_ij, h_i) + W(r_ij, h_j)],
 //!
 //! symmetric, and positive definite for Wendland kernels. Each step starts
-//! from volumes advanced by dV_i/dt = V_i (∇·v)_i [39] and improves them by
+//! from volumes advanced by dV_i/dt = V_i (∇·v)_i ((F38), [39]) and improves them by
 //! SOR sweeps in cell-parity order (the notes' red-black SOR generalised to
 //! scattered particles: cells of one colour never interact, so they are swept
 //! in parallel, the particles inside one cell in sequence), or by conjugate
@@ -398,13 +398,13 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
     }
 
     fn end_step(&mut self, parts: &mut Particles<D>) {
-        // the next step starts from the solved volumes, advanced by [39]
+        // the next step starts from the solved volumes, advanced by (F38), notes [39]
         let n = parts.n_real;
         parts.evolved[..n].copy_from_slice(&parts.volume[..n]);
     }
 
     fn rates(&self, parts: &mut Particles<D>, _eos: &dyn EquationOfState) {
-        // dV_i/dt = V_i (∇·v)_i = -Σ_j V_i V_j v_ij·∇_i W_ij   [39]
+        // dV_i/dt = V_i (∇·v)_i = -Σ_j V_i V_j v_ij·∇_i W_ij   formulations.md (F38), notes [39]
         for i in 0..parts.n_real {
             parts.evolved_rate[i] = parts.volume[i] * parts.velocity_divergence[i];
         }
