@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import vesph.params
+
 PINS = Path(__file__).parent / "data" / "pins.json"
-SCHEMES = ("ssph", "disph", "pa", "volume")
+SCHEMES = tuple(vesph.params.SCHEMES)   # every scheme the engine has: a new one needs its pins
 # (dim, resolution, end time): the 1-D tube at its default resolution to the
 # standard t = 0.2; 2-D and 3-D coarse enough for the test suite
 CASES = {1: (None, 0.2), 2: (32, 0.1), 3: (12, 0.1)}

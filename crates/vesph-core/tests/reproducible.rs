@@ -5,7 +5,7 @@
 mod common;
 
 use vesph_core::kernel::KernelKind;
-use vesph_core::scheme::SchemeChoice;
+use vesph_core::scheme::{SchemeChoice, SCHEMES};
 use vesph_core::sim::{Config, InitialState, Simulation};
 
 /// A jittered periodic lattice with random velocities and energies, whose
@@ -86,16 +86,16 @@ fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulatio
     }
 }
 
+/// Every scheme the engine has, with its default kernel.
 fn schemes() -> Vec<(&'static str, SchemeChoice, KernelKind)> {
-    ["ssph", "disph", "pa", "volume"]
-        .into_iter()
-        .map(|name| {
-            let kernel = if name == "volume" {
-                KernelKind::WendlandC2
-            } else {
-                KernelKind::CubicSpline
-            };
-            (name, SchemeChoice::from_name(name).unwrap(), kernel)
+    SCHEMES
+        .iter()
+        .map(|s| {
+            (
+                s.name,
+                SchemeChoice::from_name(s.name).unwrap(),
+                s.default_kernel,
+            )
         })
         .collect()
 }

@@ -167,7 +167,7 @@ impl Settings for PaSettings {
             Default::Text("log"),
             Rule::OneOf(&["log", "plain"]),
             "the fixed-point iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W \
-             (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W [31], [32] \
+             (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] \
              (diverges for alpha < 1/2)",
         ),
     ];

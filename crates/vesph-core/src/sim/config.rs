@@ -308,6 +308,22 @@ mod tests {
     }
 
     #[test]
+    fn scheme_name_accepts_exactly_the_catalogued_schemes() {
+        let key = Config::KEYS
+            .iter()
+            .find(|k| k.name == "scheme.name")
+            .unwrap();
+        let names: Vec<&str> = crate::scheme::SCHEMES.iter().map(|s| s.name).collect();
+        match key.rule {
+            Rule::OneOf(words) => assert_eq!(words, &names[..]),
+            other => panic!("{other:?}"),
+        }
+        for s in crate::scheme::SCHEMES {
+            assert_eq!(SchemeChoice::from_name(s.name).unwrap().info().name, s.name);
+        }
+    }
+
+    #[test]
     fn defaults_are_the_tables_and_pass_their_own_rules() {
         let c = Config::default();
         for key in Config::KEYS {
