@@ -48,6 +48,15 @@ def copy_run(src, dst):
 # ------------------------------------------------------------------ item 6
 
 
+def test_resume_needs_no_parameters_used_file(sod_run, tmp_path):
+    # the checkpoint holds the parameters; a missing parameters_used.yml once crashed after the run
+    out = copy_run(sod_run, tmp_path / "r")
+    (out / "parameters_used.yml").unlink()
+    r = vesph("run", "--resume", out, "--set", "time.end=0.25", "--quiet")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "t = 0.25" in r.stdout
+
+
 def test_resume_extends_a_finished_run_keeping_the_snapshot_spacing(sod_run, tmp_path):
     out = copy_run(sod_run, tmp_path / "r")
     r = vesph("run", "--resume", out, "--set", "time.end=0.3", "--quiet")
