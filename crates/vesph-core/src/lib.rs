@@ -4,27 +4,61 @@
 //! A step is a pipeline of passes over structure-of-arrays particles:
 //! neighbours (ghosts and cells), smoothing lengths and volumes (the scheme's
 //! one job), forces and heating (shared), then kick and drift.
+//!
+//! # Module map
+//!
+//! **Physics** (what is solved):
+//! - [`kernel`]: the smoothing kernels W(r, h) and their support ratio H/h;
+//! - [`eos`]: equations of state p(ρ, u), c(ρ, u) and V(p, U);
+//! - [`viscosity`]: artificial viscosity and the Balsara switch;
+//! - [`smoothing`]: the smoothing pass, h_i and y_i = Σ_j Z_j W_ij for given weights Z;
+//! - [`scheme`]: how each member of the family obtains its volumes
+//!   (`ssph`, `disph`, `pa`, and `volume/` with its matrix and cell colouring);
+//! - [`force`]: the force and heating pass shared by every scheme;
+//! - [`limiter`]: the Saitoh & Makino time-step limiter for individual steps.
+//!
+//! **Integration and state** (how a run advances):
+//! - [`sim`]: the [`Simulation`], its pipeline and the kick-drift-kick
+//!   integrator (`sim/individual.rs` for individual time steps);
+//! - [`timeline`]: the integer timeline of individual time steps;
+//! - [`particles`]: the structure-of-arrays particle storage;
+//! - [`cells`]: cell lists, the neighbour search;
+//! - [`geometry`]: small vectors and the simulation box;
+//! - [`error`]: the engine's error type.
+//!
+//! **Parallel plumbing** (where particles live; a serial run passes through
+//! it unchanged):
+//! - [`comm`]: the reductions and exchanges between processes ([`comm::Serial`]
+//!   for one); `comm_mpi` runs them over MPI (cargo feature `mpi`);
+//! - [`domain`]: the decomposition along the space-filling curve, and migration;
+//! - [`sfc`]: the Morton (space-filling-curve) order;
+//! - [`ghosts`]: periodic images and other ranks' copies, the one way
+//!   outside particles enter the neighbour passes.
 
+// physics
+pub mod eos;
+pub mod force;
+pub mod kernel;
+pub mod limiter;
+pub mod scheme;
+pub mod smoothing;
+pub mod viscosity;
+
+// integration and state
 pub mod cells;
-pub mod colour;
+pub mod error;
+pub mod geometry;
+pub mod particles;
+pub mod sim;
+pub mod timeline;
+
+// parallel plumbing
 pub mod comm;
 #[cfg(feature = "mpi")]
 pub mod comm_mpi;
 pub mod domain;
-pub mod eos;
-pub mod error;
-pub mod force;
-pub mod geometry;
 pub mod ghosts;
-pub mod kernel;
-pub mod limiter;
-pub mod particles;
-pub mod scheme;
 pub mod sfc;
-pub mod sim;
-pub mod smoothing;
-pub mod timeline;
-pub mod viscosity;
 
 pub use error::{Error, ErrorKind, Result};
 pub use geometry::SimBox;

@@ -615,7 +615,10 @@ fn kernel_values<'py>(
             "kernel dimension must be 1, 2 or 3, got {dim}"
         )));
     }
-    let kernel = Kernel::new(KernelKind::from_name(name).map_err(PyValueError::new_err)?, dim);
+    let kernel = Kernel::new(
+        KernelKind::from_name(name).map_err(PyValueError::new_err)?,
+        dim,
+    );
     let (r, h) = (r.as_slice()?, h.as_slice()?);
     if r.len() != h.len() {
         return Err(PyValueError::new_err(format!(

@@ -10,7 +10,6 @@ mod disph;
 mod pa;
 mod ssph;
 mod volume;
-mod volume_matrix;
 
 pub use disph::Disph;
 pub use pa::{PaSettings, PressurePower, Relaxation, ZUpdate};

@@ -14,12 +14,19 @@
 //! `tolerance` after the configured sweeps, sweeping continues up to
 //! `max_sweeps`; a residual still too large, or any V_i ≤ 0, stops the run
 //! with an error naming the particle.
+//!
+//! This folder holds the scheme whole: the scheme and its solvers (here),
+//! the matrix A in compressed rows (`matrix.rs`) and the cell colouring that
+//! lets SOR sweep in parallel (`colour.rs`).
+
+mod colour;
+mod matrix;
 
 use rayon::prelude::*;
 
-use super::volume_matrix::{Shared, SparseRows};
+use self::colour::ColourCells;
+use self::matrix::{Shared, SparseRows};
 use super::{DensityPass, ForceForm, Scheme, VolumeReport};
-use crate::colour::ColourCells;
 use crate::eos::EquationOfState;
 use crate::error::{Error, ErrorKind, Result};
 use crate::particles::Particles;
@@ -112,7 +119,7 @@ impl VolumeScheme {
         }
     }
 
-    /// One SOR sweep in cell-parity order (see [`crate::colour`]), each cell's
+    /// One SOR sweep in cell-parity order (see [`colour`]), each cell's
     /// particles in ID order. A cell holding particles of several MPI ranks is
     /// swept whole by each of them, so the sweep does not depend on the split.
     fn sor_sweep<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>, omega: f64) {

@@ -4,13 +4,13 @@
 //! Columns hold neighbour entries; products read them through
 //! [`crate::ghosts::GhostLayer::resolve`], so a periodic image reads its
 //! particle's current value. Rows `n..` are other ranks' particles that this
-//! rank sweeps (see [`crate::colour`]). The same gather yields the
+//! rank sweeps (see [`super::colour`]). The same gather yields the
 //! V-independent parts of the Balsara inputs.
 
 use rayon::prelude::*;
 
-use super::DensityPass;
 use crate::geometry::{cross, dot, sub};
+use crate::scheme::DensityPass;
 
 /// A pointer shared by threads that write disjoint ranges.
 #[derive(Clone, Copy)]
