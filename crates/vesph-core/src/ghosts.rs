@@ -110,7 +110,9 @@ impl<const D: usize> GhostLayer<D> {
     /// Lays down the ghosts for supports up to `margin`: periodic images of
     /// owned particles within `margin` of a periodic face, and copies of the
     /// owned particles (or their images) within `margin + depth[k]` along
-    /// each axis k of another rank's particles' bounding box.
+    /// each axis k of another rank's particles' bounding box. In three
+    /// parts: [`Self::lay_periodic_images`], [`Self::choose_sends`] (the rank
+    /// boxes) and [`Self::receive`].
     pub fn build(
         &mut self,
         parts: &mut Particles<D>,
@@ -125,35 +127,13 @@ impl<const D: usize> GhostLayer<D> {
         self.margin = margin;
         self.depth = depth;
         self.remote = 0;
-        let (me, size) = (self.comm.rank(), self.comm.size());
+        let size = self.comm.size();
         if !sim_box.periodic.iter().any(|&p| p) && size == 1 {
             return;
         }
         // other ranks' copies reach deeper (module notes); there are none on one rank
         let widen: Vector<D> =
             std::array::from_fn(|k| margin + if size > 1 { depth[k] } else { 0.0 });
-        // every rank's bounding box, widened by the margin
-        let mut boxes: Vec<(Vector<D>, Vector<D>)> = Vec::new();
-        if size > 1 {
-            let mut mine = vec![f64::INFINITY; D];
-            mine.extend(std::iter::repeat_n(f64::NEG_INFINITY, D));
-            for x in &parts.position[..parts.n_real] {
-                for k in 0..D {
-                    mine[k] = mine[k].min(x[k]);
-                    mine[D + k] = mine[D + k].max(x[k]);
-                }
-            }
-            let all = self.comm.gather_all(&mine);
-            boxes = (0..size)
-                .map(|r| {
-                    let w = &all[2 * D * r..2 * D * (r + 1)];
-                    (
-                        std::array::from_fn(|k| w[k] - widen[k]),
-                        std::array::from_fn(|k| w[D + k] + widen[k]),
-                    )
-                })
-                .collect();
-        }
         self.sends.resize_with(size, Vec::new);
         for s in &mut self.sends {
             s.clear();
@@ -166,26 +146,26 @@ impl<const D: usize> GhostLayer<D> {
             }
         }
         let shifts = image_shifts(sim_box, &reach);
-        // the (rank, shift) pairs whose widened box this rank's particles can
-        // reach: each particle is tested against those only, not every rank
-        let mut pairs: Vec<(usize, Vector<D>)> = Vec::new();
+        self.lay_periodic_images(parts, sim_box, margin, &shifts);
         if size > 1 {
-            let (lo_me, hi_me) = boxes[me];
-            for shift in &shifts {
-                for (r, (lo, hi)) in boxes.iter().enumerate() {
-                    let overlaps = (0..D).all(|k| {
-                        lo_me[k] + widen[k] + shift[k] <= hi[k]
-                            && hi_me[k] - widen[k] + shift[k] >= lo[k]
-                    });
-                    if r != me && overlaps {
-                        pairs.push((r, *shift));
-                    }
-                }
-            }
+            self.choose_sends(parts, &widen, &shifts);
+            self.receive(parts);
         }
+    }
+
+    /// The local ghosts: every periodic image (by the non-zero `shifts`) of
+    /// an owned particle that falls within `margin` of the box, each
+    /// particle's images in the order of `shifts`.
+    fn lay_periodic_images(
+        &mut self,
+        parts: &mut Particles<D>,
+        sim_box: &SimBox<D>,
+        margin: f64,
+        shifts: &[Vector<D>],
+    ) {
         for i in 0..parts.n_real {
             let x = parts.position[i];
-            for shift in &shifts {
+            for shift in shifts {
                 let inside = shift.iter().any(|&c| c != 0.0)
                     && (0..D).all(|k| {
                         let xs = x[k] + shift[k];
@@ -198,6 +178,53 @@ impl<const D: usize> GhostLayer<D> {
                     });
                 }
             }
+        }
+        for o in &self.origins {
+            parts.push_ghost(o.source, &o.shift);
+            self.canonical.push(o.source as u32);
+        }
+    }
+
+    /// The rank boxes: every rank's owned particles' bounding box, widened by
+    /// `widen`; each owned particle (or its image by one of `shifts`) inside
+    /// another rank's widened box is listed in `sends` for that rank.
+    fn choose_sends(&mut self, parts: &Particles<D>, widen: &Vector<D>, shifts: &[Vector<D>]) {
+        let (me, size) = (self.comm.rank(), self.comm.size());
+        let mut mine = vec![f64::INFINITY; D];
+        mine.extend(std::iter::repeat_n(f64::NEG_INFINITY, D));
+        for x in &parts.position[..parts.n_real] {
+            for k in 0..D {
+                mine[k] = mine[k].min(x[k]);
+                mine[D + k] = mine[D + k].max(x[k]);
+            }
+        }
+        let all = self.comm.gather_all(&mine);
+        let boxes: Vec<(Vector<D>, Vector<D>)> = (0..size)
+            .map(|r| {
+                let w = &all[2 * D * r..2 * D * (r + 1)];
+                (
+                    std::array::from_fn(|k| w[k] - widen[k]),
+                    std::array::from_fn(|k| w[D + k] + widen[k]),
+                )
+            })
+            .collect();
+        // the (rank, shift) pairs whose widened box this rank's particles can
+        // reach: each particle is tested against those only, not every rank
+        let mut pairs: Vec<(usize, Vector<D>)> = Vec::new();
+        let (lo_me, hi_me) = boxes[me];
+        for shift in shifts {
+            for (r, (lo, hi)) in boxes.iter().enumerate() {
+                let overlaps = (0..D).all(|k| {
+                    lo_me[k] + widen[k] + shift[k] <= hi[k]
+                        && hi_me[k] - widen[k] + shift[k] >= lo[k]
+                });
+                if r != me && overlaps {
+                    pairs.push((r, *shift));
+                }
+            }
+        }
+        for i in 0..parts.n_real {
+            let x = parts.position[i];
             for &(r, shift) in &pairs {
                 let (lo, hi) = boxes[r];
                 if (0..D).all(|k| {
@@ -208,47 +235,48 @@ impl<const D: usize> GhostLayer<D> {
                 }
             }
         }
-        for o in &self.origins {
-            parts.push_ghost(o.source, &o.shift);
-            self.canonical.push(o.source as u32);
-        }
-        if size > 1 {
-            let mut guard = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
-            let b = &mut *guard;
-            // the first message also says which copies are periodic images
-            self.pack(parts, &mut b.send, |p, i, shift, out| {
-                p.pack_visible(i, shift, out);
-                out.push(shift.iter().any(|&c| c != 0.0) as u8 as f64);
-            });
-            self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
-            let mut at = 0;
-            let mut images = Vec::new();
-            let ends: Vec<usize> = b
-                .counts
-                .iter()
-                .scan(0, |end, &c| {
-                    *end += c;
-                    Some(*end)
-                })
-                .collect();
-            self.received.clear();
-            self.received.resize(size, 0);
-            while at < b.recv.len() {
-                let from = ends.partition_point(|&e| e <= at);
-                self.received[from] += 1;
-                let entry = parts.len() as u32;
-                at += parts.push_visible(&b.recv[at..]);
-                if b.recv[at] != 0.0 {
-                    images.push(entry);
-                } else {
-                    self.foreign.push(entry);
-                }
-                at += 1;
-                self.remote += 1;
+    }
+
+    /// The receipt: sends every rank the copies listed for it and appends
+    /// the copies received, after the local images, in rank order; records
+    /// which of them are periodic images and where each one's value lives.
+    fn receive(&mut self, parts: &mut Particles<D>) {
+        let size = self.comm.size();
+        let mut guard = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
+        let b = &mut *guard;
+        // the first message also says which copies are periodic images
+        self.pack(parts, &mut b.send, |p, i, shift, out| {
+            p.pack_visible(i, shift, out);
+            out.push(shift.iter().any(|&c| c != 0.0) as u8 as f64);
+        });
+        self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
+        let mut at = 0;
+        let mut images = Vec::new();
+        let ends: Vec<usize> = b
+            .counts
+            .iter()
+            .scan(0, |end, &c| {
+                *end += c;
+                Some(*end)
+            })
+            .collect();
+        self.received.clear();
+        self.received.resize(size, 0);
+        while at < b.recv.len() {
+            let from = ends.partition_point(|&e| e <= at);
+            self.received[from] += 1;
+            let entry = parts.len() as u32;
+            at += parts.push_visible(&b.recv[at..]);
+            if b.recv[at] != 0.0 {
+                images.push(entry);
+            } else {
+                self.foreign.push(entry);
             }
-            drop(guard);
-            self.resolve_images(parts, &images);
+            at += 1;
+            self.remote += 1;
         }
+        drop(guard);
+        self.resolve_images(parts, &images);
     }
 
     /// Points every ghost from another rank at the copy whose value a sweep

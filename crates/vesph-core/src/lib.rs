@@ -18,8 +18,10 @@
 //! - [`limiter`]: the Saitoh & Makino time-step limiter for individual steps.
 //!
 //! **Integration and state** (how a run advances):
-//! - [`sim`]: the [`Simulation`], its pipeline and the kick-drift-kick
-//!   integrator (`sim/individual.rs` for individual time steps);
+//! - [`sim`]: the [`Simulation`] and its pipeline (neighbours and volumes,
+//!   then forces); the kick-drift-kick integrator with a global step
+//!   (`sim/global.rs`) or individual time steps (`sim/individual.rs`), and
+//!   the initial conditions and their checks (`sim/initial.rs`);
 //! - [`timeline`]: the integer timeline of individual time steps;
 //! - [`particles`]: the structure-of-arrays particle storage;
 //! - [`cells`]: cell lists, the neighbour search;

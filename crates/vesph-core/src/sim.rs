@@ -1,13 +1,22 @@
 //! The simulation: state, the pipeline of passes, and the kick-drift-kick
-//! leapfrog with a global adaptive step (Δt = C h / v_sig), or with
-//! individual steps in power-of-two bins (`individual.rs`).
+//! leapfrog with a global adaptive step (Δt = C h / v_sig, `global.rs`), or
+//! with individual steps in power-of-two bins (`individual.rs`).
 //!
 //! The integrator knows nothing of the scheme: it asks the scheme for
-//! volumes, and the shared force pass for accelerations and heating.
+//! volumes, and the shared force pass for accelerations and heating. The
+//! pipeline after a drift is two steps: neighbours and volumes
+//! ([`Simulation::neighbours_and_volumes`], which rebuilds the ghosts when
+//! the supports outgrow them), then forces ([`Simulation::forces`]).
+//! Initial conditions and their checks are in `initial.rs`.
 
+mod global;
 mod individual;
+mod initial;
 
-use std::sync::atomic::AtomicU64;
+pub use initial::InitialState;
+
+use individual::LimiterScratch;
+
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -17,7 +26,7 @@ use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
 use crate::error::{Error, ErrorKind, Result};
 use crate::force;
-use crate::geometry::{SimBox, Vector};
+use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::{Kernel, KernelKind};
 use crate::particles::Particles;
@@ -115,21 +124,6 @@ impl Default for Config {
     }
 }
 
-/// Initial conditions. Velocities and positions are per particle; `internal_energy`
-/// is the specific internal energy u.
-#[derive(Clone, Debug)]
-pub struct InitialState<const D: usize> {
-    pub position: Vec<Vector<D>>,
-    pub velocity: Vec<Vector<D>>,
-    pub mass: Vec<f64>,
-    pub internal_energy: Vec<f64>,
-    /// smoothing lengths; estimated from the mean volume when absent
-    pub h: Option<Vec<f64>>,
-    /// particle IDs; 0..N when absent
-    pub id: Option<Vec<u64>>,
-    pub sim_box: SimBox<D>,
-}
-
 /// Conserved totals over the owned particles.
 #[derive(Clone, Copy, Debug)]
 pub struct Totals<const D: usize> {
@@ -198,13 +192,8 @@ pub struct Simulation<const D: usize> {
     active: Vec<u32>,
     is_active: Vec<bool>,
     all_active: bool,
-    /// limiter scratch: wanted steps of the active particles, current step of
-    /// every entry (ghosts copied), and the wake-up caps (f64 bits, per entry)
-    wanted: Vec<f64>,
-    current: Vec<f64>,
-    wake: Vec<AtomicU64>,
-    /// per entry: the least wake-up, brought home to the owned particles
-    cap: Vec<f64>,
+    /// the limiter's work arrays (individual steps only)
+    limiter_scratch: LimiterScratch,
     pool: rayon::ThreadPool,
     /// the other ranks (one process: [`Serial`]) and this rank's stretch of the curve
     comm: Arc<dyn Comm>,
@@ -221,22 +210,23 @@ pub struct Simulation<const D: usize> {
     failure: Option<String>,
 }
 
-fn check_finite_positive(name: &str, values: &[f64], ids: &[u64]) -> Result<()> {
-    for (i, &v) in values.iter().enumerate() {
-        if !v.is_finite() {
-            return Err(Error::invalid(format!(
-                "{name} of particle {} is not finite ({v})",
-                ids[i]
-            )));
-        }
-        if v <= 0.0 {
-            return Err(Error::invalid(format!(
-                "{name} of particle {} must be positive, got {v}",
-                ids[i]
-            )));
-        }
+/// Of a whole (every-rank) set of owned particles, with no ghosts: keeps this
+/// rank's stretch of the curve (all of it on one process), ordered along the
+/// curve; returns the decomposition.
+fn take_own_share<const D: usize>(
+    parts: &mut Particles<D>,
+    sim_box: &SimBox<D>,
+    comm: &dyn Comm,
+) -> Domain {
+    let mut domain = Domain::default();
+    if comm.is_parallel() {
+        let (d, keep) = Domain::initial(&parts.position, sim_box, comm);
+        parts.retain_owned(&keep);
+        domain = d;
     }
-    Ok(())
+    let order = sfc::morton_order(&parts.position, sim_box);
+    parts.permute(&order);
+    domain
 }
 
 /// Checks the settings for values the engine cannot use.
@@ -291,79 +281,11 @@ impl<const D: usize> Simulation<D> {
     /// (whole) initial conditions and keeps its own stretch of the curve.
     pub fn with_comm(ic: InitialState<D>, config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
         validate_config(&config)?;
-        let n = ic.position.len();
-        if n == 0 {
-            return Err(Error::invalid("the initial conditions hold no particles"));
-        }
-        let lens = [
-            ("velocities", ic.velocity.len()),
-            ("masses", ic.mass.len()),
-            ("internal energies", ic.internal_energy.len()),
-            ("smoothing lengths", ic.h.as_ref().map_or(n, |h| h.len())),
-            ("particle IDs", ic.id.as_ref().map_or(n, |h| h.len())),
-        ];
-        for (name, len) in lens {
-            if len != n {
-                return Err(Error::invalid(format!(
-                    "{n} positions but {len} {name}: array lengths differ"
-                )));
-            }
-        }
+        ic.validate()?;
         let b = ic.sim_box;
-        for k in 0..D {
-            if !(b.lo[k].is_finite() && b.hi[k].is_finite() && b.hi[k] > b.lo[k]) {
-                return Err(Error::invalid(format!(
-                    "box axis {k} is empty or not finite: [{}, {})",
-                    b.lo[k], b.hi[k]
-                )));
-            }
-        }
-        let id: Vec<u64> = ic.id.unwrap_or_else(|| (0..n as u64).collect());
-        for (i, x) in ic.position.iter().enumerate() {
-            if x.iter()
-                .chain(ic.velocity[i].iter())
-                .any(|c| !c.is_finite())
-            {
-                return Err(Error::invalid(format!(
-                    "position or velocity of particle {} is not finite",
-                    id[i]
-                )));
-            }
-            if !b.contains_periodic(x) {
-                return Err(Error::invalid(format!(
-                    "particle {} at {:?} lies outside the periodic box [{:?}, {:?})",
-                    id[i], x, b.lo, b.hi
-                )));
-            }
-        }
-        check_finite_positive("mass", &ic.mass, &id)?;
-        check_finite_positive("internal energy", &ic.internal_energy, &id)?;
-        let h = match ic.h {
-            Some(h) => {
-                check_finite_positive("smoothing length", &h, &id)?;
-                h
-            }
-            None => {
-                let volume: f64 = (0..D).map(|k| b.length(k)).product();
-                vec![config.smoothing.eta * (volume / n as f64).powf(1.0 / D as f64); n]
-            }
-        };
-        let energy: Vec<f64> = ic
-            .mass
-            .iter()
-            .zip(&ic.internal_energy)
-            .map(|(m, u)| m * u)
-            .collect();
-        let mut parts = Particles::from_state(ic.position, ic.velocity, ic.mass, energy, h, id);
-        let mut domain = Domain::default();
-        if comm.is_parallel() {
-            let (d, keep) = Domain::initial(&parts.position, &b, comm.as_ref());
-            parts.retain_owned(&keep);
-            domain = d;
-        }
+        let mut parts = ic.into_particles(config.smoothing.eta);
+        let domain = take_own_share(&mut parts, &b, comm.as_ref());
         let n = parts.n_real;
-        let order = sfc::morton_order(&parts.position, &b);
-        parts.permute(&order);
 
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
@@ -383,10 +305,7 @@ impl<const D: usize> Simulation<D> {
             is_active: Vec::with_capacity(n),
             all_active: false,
             // the limiter's scratch is only allocated when individual steps use it
-            wanted: Vec::new(),
-            current: Vec::new(),
-            wake: Vec::new(),
-            cap: Vec::new(),
+            limiter_scratch: LimiterScratch::default(),
             pool,
             comm,
             domain,
@@ -461,7 +380,7 @@ impl<const D: usize> Simulation<D> {
         self.scheme.set_state(state);
         self.parts.step_begin.resize(n, 0);
         self.parts.step_end.resize(n, 0);
-        self.wake.clear();
+        self.limiter_scratch.forget_entries();
         self.all_active = false;
         Ok(())
     }
@@ -473,11 +392,7 @@ impl<const D: usize> Simulation<D> {
             return;
         }
         self.parts.truncate_ghosts();
-        let (d, keep) = Domain::initial(&self.parts.position, &self.sim_box, self.comm.as_ref());
-        self.parts.retain_owned(&keep);
-        self.domain = d;
-        let order = sfc::morton_order(&self.parts.position, &self.sim_box);
-        self.parts.permute(&order);
+        self.domain = take_own_share(&mut self.parts, &self.sim_box, self.comm.as_ref());
         self.all_active = false;
     }
 
@@ -567,13 +482,29 @@ impl<const D: usize> Simulation<D> {
         self.all_active = true;
     }
 
-    /// The pipeline after a drift: neighbours, volumes, EOS, forces of the
-    /// active particles. With `subset`, schemes with local volumes solve only
-    /// the active particles' volumes; the others keep their drifted ones.
+    /// The pipeline after a drift: neighbours and volumes, then the EOS and
+    /// the forces of the active particles. With `subset`, schemes with local
+    /// volumes solve only the active particles' volumes; the others keep
+    /// their drifted ones.
     fn compute_derivatives(&mut self, subset: bool) -> Result<()> {
-        let scheme_name = self.scheme.name();
-        let step = self.steps;
-        let where_ = |pass: &str| format!("step {step}, {pass} pass, scheme {scheme_name}");
+        self.neighbours_and_volumes(subset)?;
+        self.forces()
+    }
+
+    /// Where a failure happened, for its message: the step, the pass and the scheme.
+    fn where_(&self, pass: &str) -> String {
+        format!(
+            "step {}, {pass} pass, scheme {}",
+            self.steps,
+            self.scheme.name()
+        )
+    }
+
+    /// Ghosts, cells, and the scheme's volumes (h, y and V). When a support
+    /// outgrows the ghosts, or the scheme asks for deeper copies, the ghosts
+    /// are rebuilt and the volumes solved again, up to [`MAX_GHOST_REBUILDS`]
+    /// times. With `subset`, see [`Self::compute_derivatives`].
+    fn neighbours_and_volumes(&mut self, subset: bool) -> Result<()> {
         let periodic = self.sim_box.periodic.iter().any(|&p| p);
         let mut margin = 1.1 * self.max_support();
         let mut attempts = 0;
@@ -626,18 +557,25 @@ impl<const D: usize> Simulation<D> {
                              {MAX_GHOST_REBUILDS} widenings of the neighbour search (the particles \
                              are too sparse for hydro.eta, or the state is blowing up)"
                         ))
-                        .context(where_("volume")))
+                        .context(self.where_("volume")))
                     }
-                    _ => return Err(e.context(where_("volume"))),
+                    _ => return Err(e.context(self.where_("volume"))),
                 },
             }
         };
         self.last_volume_report = report;
         self.timings.solver_iterations += report.solver_iterations as u64;
+        Ok(())
+    }
+
+    /// After the volumes: density, pressure and sound speed from the EOS,
+    /// then the shared force pass for the active particles (accelerations,
+    /// heating, signal velocities) and the scheme's rates.
+    fn forces(&mut self) -> Result<()> {
         let clock = Instant::now();
         let thermo = self.update_thermodynamics();
         self.collective(thermo)
-            .map_err(|e| e.context(where_("equation-of-state")))?;
+            .map_err(|e| e.context(self.where_("equation-of-state")))?;
         self.ghosts.refresh(&mut self.parts);
         let gamma_k = self.kernel.support_ratio();
         self.inv_support.clear();
@@ -664,7 +602,7 @@ impl<const D: usize> Simulation<D> {
             None => Ok(()),
         };
         self.collective(bad)
-            .map_err(|e| e.context(where_("force")))?;
+            .map_err(|e| e.context(self.where_("force")))?;
         self.scheme.rates(&mut self.parts, self.eos.as_ref());
         self.timings.interactions += interactions;
         self.timings.particle_updates += self.active.len() as u64;
@@ -697,18 +635,6 @@ impl<const D: usize> Simulation<D> {
             );
         }
         Ok(())
-    }
-
-    /// Δt = min_i C h_i / v_sig,i, and for a cooling particle also
-    /// Δt ≤ ½ U_i / |dU_i/dt| so that no half kick can take U below half its
-    /// value; capped by dt_max (or the fixed step).
-    fn courant_step(&self) -> f64 {
-        if let Some(dt) = self.config.fixed_dt {
-            return dt;
-        }
-        let local =
-            (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
-        self.comm.min_f64(local)
     }
 
     /// Owned particle i's own step: C h_i / v_sig,i, and ½ U_i / |dU_i/dt| when cooling.
@@ -774,6 +700,7 @@ impl<const D: usize> Simulation<D> {
         self.failure.as_deref()
     }
 
+    /// [`Self::step`] without the bookkeeping of failures.
     fn take_step(&mut self, dt_limit: f64) -> Result<f64> {
         let dt = self.dt_next.min(dt_limit);
         if !(dt.is_finite() && dt > 0.0) {
@@ -784,50 +711,10 @@ impl<const D: usize> Simulation<D> {
         }
         self.maybe_resort();
         if self.config.individual_steps {
-            return self.cycle(dt);
+            self.cycle(dt)
+        } else {
+            self.global_step(dt)
         }
-        self.activate_all();
-        let half = 0.5 * dt;
-        let n = self.parts.n_real;
-        let clock = Instant::now();
-        {
-            let p = &mut self.parts;
-            for i in 0..n {
-                for k in 0..D {
-                    // kick (half), drift, then predict the full-step velocity
-                    let vh = p.velocity[i][k] + half * p.acceleration[i][k];
-                    p.velocity_half[i][k] = vh;
-                    p.position[i][k] += dt * vh;
-                    p.velocity[i][k] = vh + half * p.acceleration[i][k];
-                }
-                self.sim_box.wrap(&mut p.position[i]);
-                let uh = p.energy[i] + half * p.heating[i];
-                p.energy_half[i] = uh;
-                p.energy[i] = advance_energy(uh, half * p.heating[i]).0;
-                // the scheme's own variable, kicked and predicted the same way
-                let zh = p.evolved[i] + half * p.evolved_rate[i];
-                p.evolved_half[i] = zh;
-                p.evolved[i] = zh + half * p.evolved_rate[i];
-            }
-        }
-        self.steps += 1;
-        self.check_energies("drift")?;
-        self.timings.integration += clock.elapsed().as_secs_f64();
-        self.compute_derivatives(false)?;
-        let clock = Instant::now();
-        {
-            let p = &mut self.parts;
-            for i in 0..n {
-                self.timings.energy_limited += close_kick(p, i, half) as u64;
-            }
-        }
-        self.scheme.end_step(&mut self.parts);
-        self.check_energies("kick")?;
-        self.time += dt;
-        self.dt_next = self.courant_step();
-        self.timings.integration += clock.elapsed().as_secs_f64();
-        self.finish_step(dt);
-        Ok(dt)
     }
 
     /// Counts a completed step and logs it.

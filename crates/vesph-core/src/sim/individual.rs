@@ -19,7 +19,7 @@
 //! Momentum and energy are exact only to the integrator's order here:
 //! pair forces act on i and j at different times.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use super::{advance_energy, close_kick, Simulation};
@@ -27,6 +27,30 @@ use crate::error::{Error, Result};
 use crate::limiter::{self, Neighbourhood};
 use crate::particles::Particles;
 use crate::timeline::{step_ticks, ticks_of, woken_end, CYCLE_TICKS};
+
+/// The limiter's work arrays, kept between uses so that a step allocates
+/// nothing (empty until individual steps use them).
+#[derive(Default)]
+pub(super) struct LimiterScratch {
+    /// wanted steps of the active particles (every owned one at a
+    /// synchronisation point), lowered to their caps
+    wanted: Vec<f64>,
+    /// the current step of every entry (ghosts copied from their owners)
+    current: Vec<f64>,
+    /// per entry: the least wake-up asked by a neighbour, as f64 bits
+    /// (lowered by the limiter's threads)
+    wake: Vec<AtomicU64>,
+    /// per entry: the least wake-up, brought home to the owned particles
+    cap: Vec<f64>,
+}
+
+impl LimiterScratch {
+    /// Drops the per-entry wake-ups, so that the next use lays them out anew
+    /// (after the particle arrays were replaced).
+    pub(super) fn forget_entries(&mut self) {
+        self.wake.clear();
+    }
+}
 
 /// The opening half kick of particle i's step: half-step values from the current ones.
 #[inline]
@@ -46,21 +70,28 @@ impl<const D: usize> Simulation<D> {
     pub(super) fn plan_steps(&mut self) -> f64 {
         let n = self.parts.n_real;
         self.activate_all();
-        self.wanted.clear();
+        self.limiter_scratch.wanted.clear();
         for i in 0..n {
             let dt = self.particle_step(i);
-            self.wanted.push(dt);
+            self.limiter_scratch.wanted.push(dt);
         }
         if self.config.limiter {
-            self.current.clear();
-            self.current.extend_from_slice(&self.wanted);
+            self.limiter_scratch.current.clear();
+            self.limiter_scratch
+                .current
+                .extend_from_slice(&self.limiter_scratch.wanted);
             self.run_limiter();
             for i in 0..n {
-                self.wanted[i] = self.wanted[i].min(self.cap[i]);
+                self.limiter_scratch.wanted[i] =
+                    self.limiter_scratch.wanted[i].min(self.limiter_scratch.cap[i]);
             }
         }
-        self.parts.step_length[..n].copy_from_slice(&self.wanted);
-        let longest = self.wanted.iter().fold(0.0, |a: f64, &b| a.max(b));
+        self.parts.step_length[..n].copy_from_slice(&self.limiter_scratch.wanted);
+        let longest = self
+            .limiter_scratch
+            .wanted
+            .iter()
+            .fold(0.0, |a: f64, &b| a.max(b));
         self.comm.max_f64(longest).min(self.config.dt_max)
     }
 
@@ -69,12 +100,12 @@ impl<const D: usize> Simulation<D> {
     /// for none), its ghosts' wake-ups here and on other ranks included.
     fn run_limiter(&mut self) {
         let (n, len) = (self.parts.n_real, self.parts.len());
-        self.current.resize(len, 0.0);
-        self.ghosts.copy_field(&mut self.current, n);
-        if self.wake.len() != len {
-            self.wake = (0..len).map(|_| Default::default()).collect();
+        self.limiter_scratch.current.resize(len, 0.0);
+        self.ghosts.copy_field(&mut self.limiter_scratch.current, n);
+        if self.limiter_scratch.wake.len() != len {
+            self.limiter_scratch.wake = (0..len).map(|_| Default::default()).collect();
         }
-        for w in &self.wake {
+        for w in &self.limiter_scratch.wake {
             w.store(f64::INFINITY.to_bits(), Ordering::Relaxed);
         }
         let ghosts = &self.ghosts;
@@ -86,19 +117,29 @@ impl<const D: usize> Simulation<D> {
             resolve: &resolve,
         };
         let active = &self.active;
-        let (current, wanted, wake) = (&self.current, &mut self.wanted, &self.wake);
+        let (current, wanted, wake) = (
+            &self.limiter_scratch.current,
+            &mut self.limiter_scratch.wanted,
+            &self.limiter_scratch.wake,
+        );
         self.pool
             .install(|| limiter::limit(&nb, active, current, wanted, wake));
-        self.cap.clear();
-        self.cap.extend(
-            self.wake
+        self.limiter_scratch.cap.clear();
+        self.limiter_scratch.cap.extend(
+            self.limiter_scratch
+                .wake
                 .iter()
                 .map(|w| f64::from_bits(w.load(Ordering::Relaxed))),
         );
-        self.ghosts.min_into_owners(&mut self.cap, n);
+        self.ghosts
+            .min_into_owners(&mut self.limiter_scratch.cap, n);
         for i in 0..n {
-            if !limiter::needs_waking(self.cap[i], self.is_active[i], self.current[i]) {
-                self.cap[i] = f64::INFINITY;
+            if !limiter::needs_waking(
+                self.limiter_scratch.cap[i],
+                self.is_active[i],
+                self.limiter_scratch.current[i],
+            ) {
+                self.limiter_scratch.cap[i] = f64::INFINITY;
             }
         }
     }
@@ -205,15 +246,16 @@ impl<const D: usize> Simulation<D> {
     /// alignment), their opening half kicks, and the limiter's wake-ups.
     fn open_active(&mut self, now: u64, tick: f64) -> Result<()> {
         let n = self.parts.n_real;
-        self.wanted.clear();
+        self.limiter_scratch.wanted.clear();
         for k in 0..self.active.len() {
             let dt = self.particle_step(self.active[k] as usize);
-            self.wanted.push(dt);
+            self.limiter_scratch.wanted.push(dt);
         }
         if self.config.limiter {
-            self.current.clear();
+            self.limiter_scratch.current.clear();
             let p = &self.parts;
-            self.current
+            self.limiter_scratch
+                .current
                 .extend((0..n).map(|i| (p.step_end[i] - p.step_begin[i]) as f64 * tick));
             self.run_limiter();
         }
@@ -221,9 +263,9 @@ impl<const D: usize> Simulation<D> {
         let p = &mut self.parts;
         for (k, &i) in self.active.iter().enumerate() {
             let i = i as usize;
-            let mut want = self.wanted[k];
+            let mut want = self.limiter_scratch.wanted[k];
             if limiter {
-                want = want.min(self.cap[i]);
+                want = want.min(self.limiter_scratch.cap[i]);
             }
             if !(want.is_finite() && want > 0.0) || want < 0.5 * tick {
                 return Err(Error::nonphysical(format!(
@@ -242,7 +284,7 @@ impl<const D: usize> Simulation<D> {
                 if self.is_active[i] {
                     continue;
                 }
-                let cap = self.cap[i];
+                let cap = self.limiter_scratch.cap[i];
                 if !cap.is_finite() {
                     continue;
                 }
