@@ -11,7 +11,6 @@ mod disph;
 mod pa;
 mod ssph;
 mod volume;
-mod volume_matrix;
 
 pub use catalogue::{Power, Quantity, SchemeInfo, SCHEMES};
 pub use disph::Disph;
