@@ -43,46 +43,60 @@ fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-fn vec_bits<const D: usize>(v: &[[f64; D]]) -> Vec<u64> {
-    v.iter().flatten().map(|x| x.to_bits()).collect()
-}
-
 fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulation<D>) {
     let (p, q) = (&a.parts, &b.parts);
     let n = p.n_real;
     assert_eq!(n, q.n_real, "{what}: particle counts");
     assert_eq!(p.id[..n], q.id[..n], "{what}: particle order");
-    assert_eq!(
-        a.time.to_bits(),
-        b.time.to_bits(),
-        "{what}: time {} vs {}",
-        a.time,
-        b.time
-    );
-    for (name, x, y) in [
-        ("h", &p.h, &q.h),
-        ("energy", &p.energy, &q.energy),
-        ("volume", &p.volume, &q.volume),
-        ("density", &p.density, &q.density),
-        ("pressure", &p.pressure, &q.pressure),
-        ("heating", &p.heating, &q.heating),
-    ] {
+    let fields: [(&str, &[f64], &[f64]); 10] = [
+        (
+            "time",
+            std::slice::from_ref(&a.time),
+            std::slice::from_ref(&b.time),
+        ),
+        ("h", &p.h[..n], &q.h[..n]),
+        ("energy", &p.energy[..n], &q.energy[..n]),
+        ("volume", &p.volume[..n], &q.volume[..n]),
+        ("density", &p.density[..n], &q.density[..n]),
+        ("pressure", &p.pressure[..n], &q.pressure[..n]),
+        ("heating", &p.heating[..n], &q.heating[..n]),
+        (
+            "position",
+            p.position[..n].as_flattened(),
+            q.position[..n].as_flattened(),
+        ),
+        (
+            "velocity",
+            p.velocity[..n].as_flattened(),
+            q.velocity[..n].as_flattened(),
+        ),
+        (
+            "acceleration",
+            p.acceleration[..n].as_flattened(),
+            q.acceleration[..n].as_flattened(),
+        ),
+    ];
+    for (name, x, y) in fields {
         assert_eq!(
-            bits(&x[..n]),
-            bits(&y[..n]),
+            bits(x),
+            bits(y),
             "{what}: {name} differs between thread counts"
         );
     }
-    for (name, x, y) in [
-        ("position", &p.position, &q.position),
-        ("velocity", &p.velocity, &q.velocity),
-        ("acceleration", &p.acceleration, &q.acceleration),
-    ] {
-        assert_eq!(
-            vec_bits(&x[..n]),
-            vec_bits(&y[..n]),
-            "{what}: {name} differs between thread counts"
-        );
+}
+
+/// Runs one case on one thread and (a few times, since how two threads
+/// split the work varies from run to run) on two, and compares the bits.
+fn same_bits_on_one_and_two_threads<const D: usize>(
+    what: &str,
+    scheme: &SchemeChoice,
+    kernel: KernelKind,
+    individual: bool,
+) {
+    let one = run::<D>(scheme, kernel, individual, 1);
+    for _ in 0..3 {
+        let two = run::<D>(scheme, kernel, individual, 2);
+        assert_same_bits(&format!("{D}-D {what}"), &one, &two);
     }
 }
 
@@ -103,27 +117,19 @@ fn schemes() -> Vec<(&'static str, SchemeChoice, KernelKind)> {
 #[test]
 fn one_and_two_threads_give_the_same_bits_for_every_scheme() {
     for (name, scheme, kernel) in schemes() {
-        // how two threads split the work varies from run to run: try a few
-        let one = run::<2>(&scheme, kernel, false, 1);
-        for _ in 0..3 {
-            let two = run::<2>(&scheme, kernel, false, 2);
-            assert_same_bits(&format!("2-D {name}"), &one, &two);
-        }
-        let one = run::<3>(&scheme, kernel, false, 1);
-        for _ in 0..3 {
-            let two = run::<3>(&scheme, kernel, false, 2);
-            assert_same_bits(&format!("3-D {name}"), &one, &two);
-        }
+        same_bits_on_one_and_two_threads::<2>(name, &scheme, kernel, false);
+        same_bits_on_one_and_two_threads::<3>(name, &scheme, kernel, false);
     }
 }
 
 #[test]
 fn individual_steps_give_the_same_bits_on_one_and_two_threads() {
     for (name, scheme, kernel) in schemes() {
-        let one = run::<3>(&scheme, kernel, true, 1);
-        for _ in 0..3 {
-            let two = run::<3>(&scheme, kernel, true, 2);
-            assert_same_bits(&format!("3-D individual steps, {name}"), &one, &two);
-        }
+        same_bits_on_one_and_two_threads::<3>(
+            &format!("individual steps, {name}"),
+            &scheme,
+            kernel,
+            true,
+        );
     }
 }

@@ -130,46 +130,14 @@ fn default_of(keys: &[Key], name: &str) -> Value {
 
 impl Settings for PaSettings {
     const PREFIX: &'static str = "scheme.";
+    #[rustfmt::skip]
     const KEYS: &'static [Key] = &[
-        Key::new(
-            "alpha",
-            Default::Float(0.25),
-            Rule::within(0.0, 1.0),
-            "the exponent alpha of y = p^alpha (formulations.md §3); 1 is DISPH, 1/gamma pressure-entropy SPH",
-        ),
-        Key::new(
-            "z_update",
-            Default::Text("iterate"),
-            Rule::OneOf(&["iterate", "evolve"]),
-            "how Z is updated each step: solved by fixed-point iteration, or evolved in time",
-        ),
-        Key::new(
-            "tolerance",
-            Default::Float(1e-6),
-            Rule::above(0.0, false),
-            "convergence tolerance of the Z iteration, max|sum Z W / y - 1|; not below about \
-             hydro.h_tolerance, which sets its noise floor",
-        ),
-        Key::new(
-            "max_iterations",
-            Default::Int(200),
-            Rule::above(0.0, false),
-            "maximum number of Z iterations per step; more is an error naming the residual",
-        ),
-        Key::new(
-            "resync_every",
-            Default::Int(10),
-            Rule::above(0.0, false),
-            "evolve mode: re-synchronise Z by iteration every N steps",
-        ),
-        Key::new(
-            "relaxation",
-            Default::Text("log"),
-            Rule::OneOf(&["log", "plain"]),
-            "the fixed-point iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W \
-             (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] \
-             (diverges for alpha < 1/2)",
-        ),
+        Key::new("alpha", Default::Float(0.25), Rule::within(0.0, 1.0), "the exponent alpha of y = p^alpha (formulations.md §3); 1 is DISPH, 1/gamma pressure-entropy SPH"),
+        Key::new("z_update", Default::Text("iterate"), Rule::OneOf(&["iterate", "evolve"]), "how Z is updated each step: solved by fixed-point iteration, or evolved in time"),
+        Key::new("tolerance", Default::Float(1e-6), Rule::above(0.0, false), "convergence tolerance of the Z iteration, max|sum Z W / y - 1|; not below about hydro.h_tolerance, which sets its noise floor"),
+        Key::new("max_iterations", Default::Int(200), Rule::above(0.0, false), "maximum number of Z iterations per step; more is an error naming the residual"),
+        Key::new("resync_every", Default::Int(10), Rule::above(0.0, false), "evolve mode: re-synchronise Z by iteration every N steps"),
+        Key::new("relaxation", Default::Text("log"), Rule::OneOf(&["log", "plain"]), "the fixed-point iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] (diverges for alpha < 1/2)"),
     ];
 
     fn get(&self, name: &str) -> Value {
@@ -231,49 +199,15 @@ impl Settings for PaSettings {
 
 impl Settings for VolumeSettings {
     const PREFIX: &'static str = "scheme.";
+    #[rustfmt::skip]
     const KEYS: &'static [Key] = &[
-        Key::new(
-            "solver",
-            Default::Text("sor"),
-            Rule::OneOf(&["sor", "cg"]),
-            "volume-element solver: successive over-relaxation or conjugate gradient",
-        ),
-        Key::new(
-            "omega",
-            Default::Float(1.0),
-            Rule::Range {
-                lo: 0.0,
-                lo_closed: false,
-                hi: 2.0,
-                hi_closed: false,
-            },
-            "SOR relaxation factor",
-        ),
-        Key::new(
-            "sweeps",
-            Default::Int(2),
-            Rule::above(0.0, false),
-            "solver sweeps (or CG iterations) every step",
-        ),
-        Key::new(
-            "max_sweeps",
-            Default::Int(100),
-            Rule::above(0.0, false),
-            "sweeps go on past `sweeps` until the residual is below `tolerance`, up to this many; \
-             then the run stops",
-        ),
-        Key::new(
-            "tolerance",
-            Default::Float(1e-3),
-            Rule::above(0.0, false),
-            "largest accepted residual max_i |sum_j V_j W_ij - 1|",
-        ),
-        Key::new(
-            "h_mode",
-            Default::Text("adaptive"),
-            Rule::OneOf(&["adaptive", "constant"]),
-            "adaptive or constant smoothing lengths",
-        ),
+        Key::new("solver", Default::Text("sor"), Rule::OneOf(&["sor", "cg"]), "volume-element solver: successive over-relaxation or conjugate gradient"),
+        Key::new("omega", Default::Float(1.0), Rule::Range {
+                lo: 0.0, lo_closed: false, hi: 2.0, hi_closed: false, }, "SOR relaxation factor"),
+        Key::new("sweeps", Default::Int(2), Rule::above(0.0, false), "solver sweeps (or CG iterations) every step"),
+        Key::new("max_sweeps", Default::Int(100), Rule::above(0.0, false), "sweeps go on past `sweeps` until the residual is below `tolerance`, up to this many; then the run stops"),
+        Key::new("tolerance", Default::Float(1e-3), Rule::above(0.0, false), "largest accepted residual max_i |sum_j V_j W_ij - 1|"),
+        Key::new("h_mode", Default::Text("adaptive"), Rule::OneOf(&["adaptive", "constant"]), "adaptive or constant smoothing lengths"),
     ];
 
     fn get(&self, name: &str) -> Value {

@@ -28,130 +28,33 @@ const KERNELS: &[&str] = &[
 impl Settings for Config {
     const PREFIX: &'static str = "";
     // scheme.name comes first: `hydro.kernel: auto` means the scheme's kernel
+    #[rustfmt::skip]
     const KEYS: &'static [Key] = &[
-        Key::new(
-            "scheme.name",
-            Default::Text("disph"),
-            Rule::OneOf(&["ssph", "disph", "pa", "volume"]),
-            "SPH formulation; the other scheme keys depend on it",
-        ),
-        Key::new(
-            "hydro.gamma",
-            Default::Float(5.0 / 3.0),
-            Rule::above(1.0, false),
-            "adiabatic index (default 5/3)",
-        ),
-        Key::new(
-            "hydro.kernel",
-            Default::Text("auto"),
-            Rule::OneOf(KERNELS),
-            "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c2 for volume)",
-        ),
-        Key::new(
-            "hydro.eta",
-            Default::Float(1.2348),
-            Rule::above(0.0, false),
-            "h = eta V^(1/D); 1.2348 with the cubic spline gives 48 nominal neighbours in 3-D as in SWIFT",
-        ),
-        Key::new(
-            "hydro.h_tolerance",
-            Default::Float(1e-6),
-            Rule::above(0.0, false),
-            "relative tolerance of the smoothing-length iteration",
-        ),
-        Key::new(
-            "hydro.h_max_iterations",
-            Default::Int(50),
-            Rule::above(0.0, false),
-            "maximum smoothing-length iterations",
-        ),
-        Key::new(
-            "hydro.eos",
-            Default::Text("ideal"),
-            Rule::OneOf(&["ideal", "stiffened"]),
-            "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf",
-        ),
-        Key::new(
-            "hydro.p_inf",
-            Default::Float(0.0),
-            Rule::above(0.0, true),
-            "stiffened gas: the stiffening pressure p_inf",
-        ),
-        Key::new(
-            "viscosity.alpha",
-            Default::Float(1.0),
-            Rule::above(0.0, true),
-            "artificial viscosity strength",
-        ),
-        Key::new(
-            "viscosity.beta",
-            Default::Float(3.0),
-            Rule::above(0.0, true),
-            "v_sig = c_i + c_j - beta w_ij, Monaghan 1997",
-        ),
+        Key::new("scheme.name", Default::Text("disph"), Rule::OneOf(&["ssph", "disph", "pa", "volume"]), "SPH formulation; the other scheme keys depend on it"),
+        Key::new("hydro.gamma", Default::Float(5.0 / 3.0), Rule::above(1.0, false), "adiabatic index (default 5/3)"),
+        Key::new("hydro.kernel", Default::Text("auto"), Rule::OneOf(KERNELS), "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c2 for volume)"),
+        Key::new("hydro.eta", Default::Float(1.2348), Rule::above(0.0, false), "h = eta V^(1/D); 1.2348 with the cubic spline gives 48 nominal neighbours in 3-D as in SWIFT"),
+        Key::new("hydro.h_tolerance", Default::Float(1e-6), Rule::above(0.0, false), "relative tolerance of the smoothing-length iteration"),
+        Key::new("hydro.h_max_iterations", Default::Int(50), Rule::above(0.0, false), "maximum smoothing-length iterations"),
+        Key::new("hydro.eos", Default::Text("ideal"), Rule::OneOf(&["ideal", "stiffened"]), "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf"),
+        Key::new("hydro.p_inf", Default::Float(0.0), Rule::above(0.0, true), "stiffened gas: the stiffening pressure p_inf"),
+        Key::new("viscosity.alpha", Default::Float(1.0), Rule::above(0.0, true), "artificial viscosity strength"),
+        Key::new("viscosity.beta", Default::Float(3.0), Rule::above(0.0, true), "v_sig = c_i + c_j - beta w_ij, Monaghan 1997"),
         Key {
             bool_words: Some(("off", "on")),
-            ..Key::new(
-                "viscosity.balsara",
-                Default::Text("auto"),
-                Rule::OneOf(&["auto", "on", "off"]),
-                "Balsara shear switch; auto = on in 2-D and 3-D, off in 1-D; true/false mean on/off",
-            )
+            ..Key::new("viscosity.balsara", Default::Text("auto"), Rule::OneOf(&["auto", "on", "off"]), "Balsara shear switch; auto = on in 2-D and 3-D, off in 1-D; true/false mean on/off")
         },
-        Key::new(
-            "time.cfl",
-            Default::Float(0.3),
-            Rule::within(0.0, 1.0),
-            "Courant factor of the time step",
-        ),
+        Key::new("time.cfl", Default::Float(0.3), Rule::within(0.0, 1.0), "Courant factor of the time step"),
         Key {
             allow_inf: true,
-            ..Key::new(
-                "time.dt_max",
-                Default::Float(f64::INFINITY),
-                Rule::above(0.0, false),
-                "upper limit on the time step",
-            )
+            ..Key::new("time.dt_max", Default::Float(f64::INFINITY), Rule::above(0.0, false), "upper limit on the time step")
         },
-        Key::new(
-            "time.individual_steps",
-            Default::Bool(false),
-            Rule::Any,
-            "individual time steps in power-of-two bins (only active particles are updated); a step then \
-             counts one cycle between synchronisation points",
-        ),
-        Key::new(
-            "time.limiter",
-            Default::Bool(true),
-            Rule::Any,
-            "Saitoh & Makino (2009) limiter on individual steps: no step more than 4x a neighbour's, and \
-             sleeping neighbours woken when a shock arrives",
-        ),
-        Key::new(
-            "run.threads",
-            Default::Int(0),
-            Rule::above(0.0, true),
-            "worker threads; 0 = all cores; a value above the cores available to the process is capped at \
-             them, with a warning",
-        ),
-        internal(
-            "engine.fixed_dt",
-            Default::Float(0.0),
-            Rule::above(0.0, true),
-            "a fixed global step instead of the CFL condition (convergence tests); 0 = none",
-        ),
-        internal(
-            "engine.fixed_h",
-            Default::Bool(false),
-            Rule::Any,
-            "keep every h as given and only evaluate y (tests)",
-        ),
-        internal(
-            "engine.resort_every",
-            Default::Int(32),
-            Rule::above(0.0, false),
-            "re-sort the particles along the space-filling curve every this many steps",
-        ),
+        Key::new("time.individual_steps", Default::Bool(false), Rule::Any, "individual time steps in power-of-two bins (only active particles are updated); a step then counts one cycle between synchronisation points"),
+        Key::new("time.limiter", Default::Bool(true), Rule::Any, "Saitoh & Makino (2009) limiter on individual steps: no step more than 4x a neighbour's, and sleeping neighbours woken when a shock arrives"),
+        Key::new("run.threads", Default::Int(0), Rule::above(0.0, true), "worker threads; 0 = all cores; a value above the cores available to the process is capped at them, with a warning"),
+        internal("engine.fixed_dt", Default::Float(0.0), Rule::above(0.0, true), "a fixed global step instead of the CFL condition (convergence tests); 0 = none"),
+        internal("engine.fixed_h", Default::Bool(false), Rule::Any, "keep every h as given and only evaluate y (tests)"),
+        internal("engine.resort_every", Default::Int(32), Rule::above(0.0, false), "re-sort the particles along the space-filling curve every this many steps"),
     ];
 
     fn get(&self, name: &str) -> Value {
