@@ -112,3 +112,27 @@ def test_a_failing_run_names_particle_step_pass_and_scheme_and_keeps_its_checkpo
 
     state = read_checkpoint(cks[-1])["state"]
     assert np.all(state["volume"] > 0) and np.all(np.isfinite(state["position"]))
+
+
+# the particle fields' checkpoint names before issue 12 renamed them
+OLD_NAMES = {"thermal_energy": "energy", "thermal_energy_half": "energy_half", "balsara_div_v": "div_v",
+             "div_v_volume": "velocity_divergence"}
+
+
+def test_a_checkpoint_with_the_old_field_names_resumes_as_the_new_one(tmp_path):
+    from vesph.checkpoint import find_checkpoint
+    from vesph.run import resume_state
+
+    out = tmp_path / "run"
+    r = vesph(*ARGS, "--scheme", "pa", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    ck = find_checkpoint(out)
+    assert OLD_NAMES.keys() <= ck["state"].keys()
+    old = dict(ck, state={OLD_NAMES.get(k, k): v for k, v in ck["state"].items()})
+    new_engine, old_engine = resume_state(ck)[2], resume_state(old)[2]
+    a, b = new_engine.state(), old_engine.state()
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
+    new_engine.step(), old_engine.step()
+    assert np.array_equal(new_engine.state()["position"], old_engine.state()["position"])

@@ -507,11 +507,13 @@ def resume_state(out, params: Optional[Params] = None):
     else:
         check_resume_params(old, params, f"--resume {ck['path']}")
     st = ck["state"]
+    # the extensive U = m u; checkpoints before the field was renamed call it "energy"
+    thermal = st["thermal_energy"] if "thermal_energy" in st else st["energy"]
     exact = None
     if ck["problem"] in problems.GENERATORS and params["problem.name"] == ck["problem"]:
         exact = build_problem(params).exact
     problem = Problem(name=ck["problem"], dim=ck["dim"], positions=st["position"], velocities=st["velocity"],
-                      masses=st["mass"], internal_energies=st["energy"] / st["mass"], box_lo=ck["box_lo"],
+                      masses=st["mass"], internal_energies=thermal / st["mass"], box_lo=ck["box_lo"],
                       box_hi=ck["box_hi"], periodic=ck["periodic"], gamma=params["hydro.gamma"],
                       smoothing_lengths=st["h"], exact=exact)
     engine = make_engine(problem, params)

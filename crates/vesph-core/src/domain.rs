@@ -105,7 +105,7 @@ impl Domain {
         sim_box: &SimBox<D>,
         comm: &dyn Comm,
     ) {
-        let n = parts.n_real;
+        let n = parts.n_owned;
         let (lo, hi) = bounds(&parts.position[..n], sim_box, comm);
         let b = bins(&parts.position[..n], &lo, &hi);
         let weight = |i: usize| parts.neighbours[i].max(1) as f64;

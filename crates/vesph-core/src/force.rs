@@ -27,7 +27,7 @@ pub struct ForceResult<const D: usize> {
     /// the viscous part of `heating`
     pub viscous_heating: f64,
     /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the symmetrised kernel
-    pub velocity_divergence: f64,
+    pub div_v_volume: f64,
     pub signal_velocity: f64,
     /// neighbours that interacted
     pub interactions: u32,
@@ -39,7 +39,7 @@ impl<const D: usize> Default for ForceResult<D> {
             acceleration: [0.0; D],
             heating: 0.0,
             viscous_heating: 0.0,
-            velocity_divergence: 0.0,
+            div_v_volume: 0.0,
             signal_velocity: 0.0,
             interactions: 0,
         }
@@ -168,7 +168,7 @@ fn interact<const D: usize, F: PairForm<D>>(
         acceleration,
         heating,
         viscous_heating,
-        velocity_divergence: divergence,
+        div_v_volume: divergence,
         signal_velocity: vsig_max,
         interactions: neighbours.len() as u32,
     }
@@ -180,7 +180,7 @@ pub struct Outputs<const D: usize> {
     acceleration: *mut Vector<D>,
     heating: *mut f64,
     viscous_heating: *mut f64,
-    velocity_divergence: *mut f64,
+    div_v_volume: *mut f64,
     signal_velocity: *mut f64,
 }
 
@@ -195,7 +195,7 @@ impl<const D: usize> Outputs<D> {
             acceleration: p.acceleration.as_mut_ptr(),
             heating: p.heating.as_mut_ptr(),
             viscous_heating: p.viscous_heating.as_mut_ptr(),
-            velocity_divergence: p.velocity_divergence.as_mut_ptr(),
+            div_v_volume: p.div_v_volume.as_mut_ptr(),
             signal_velocity: p.signal_velocity.as_mut_ptr(),
         }
     }
@@ -207,7 +207,7 @@ impl<const D: usize> Outputs<D> {
             *self.acceleration.add(i) = r.acceleration;
             *self.heating.add(i) = r.heating;
             *self.viscous_heating.add(i) = r.viscous_heating;
-            *self.velocity_divergence.add(i) = r.velocity_divergence;
+            *self.div_v_volume.add(i) = r.div_v_volume;
             *self.signal_velocity.add(i) = r.signal_velocity;
         }
     }

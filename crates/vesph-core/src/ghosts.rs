@@ -163,7 +163,7 @@ impl<const D: usize> GhostLayer<D> {
         margin: f64,
         shifts: &[Vector<D>],
     ) {
-        for i in 0..parts.n_real {
+        for i in 0..parts.n_owned {
             let x = parts.position[i];
             for shift in shifts {
                 let inside = shift.iter().any(|&c| c != 0.0)
@@ -192,7 +192,7 @@ impl<const D: usize> GhostLayer<D> {
         let (me, size) = (self.comm.rank(), self.comm.size());
         let mut mine = vec![f64::INFINITY; D];
         mine.extend(std::iter::repeat_n(f64::NEG_INFINITY, D));
-        for x in &parts.position[..parts.n_real] {
+        for x in &parts.position[..parts.n_owned] {
             for k in 0..D {
                 mine[k] = mine[k].min(x[k]);
                 mine[D + k] = mine[D + k].max(x[k]);
@@ -223,7 +223,7 @@ impl<const D: usize> GhostLayer<D> {
                 }
             }
         }
-        for i in 0..parts.n_real {
+        for i in 0..parts.n_owned {
             let x = parts.position[i];
             for &(r, shift) in &pairs {
                 let (lo, hi) = boxes[r];
@@ -283,7 +283,7 @@ impl<const D: usize> GhostLayer<D> {
     /// updates: an image of a particle whose own copy is also here reads that
     /// copy (as a local image reads its owned source); anything else reads itself.
     fn resolve_images(&mut self, parts: &Particles<D>, images: &[u32]) {
-        let first = parts.n_real + self.origins.len();
+        let first = parts.n_owned + self.origins.len();
         self.canonical
             .extend((first..parts.len()).map(|e| e as u32));
         let mut by_id: Vec<(u64, u32)> = self
@@ -295,7 +295,7 @@ impl<const D: usize> GhostLayer<D> {
         for &e in images {
             let id = parts.id[e as usize];
             if let Ok(k) = by_id.binary_search_by_key(&id, |&(i, _)| i) {
-                self.canonical[e as usize - parts.n_real] = by_id[k].1;
+                self.canonical[e as usize - parts.n_owned] = by_id[k].1;
             }
         }
     }
@@ -303,15 +303,15 @@ impl<const D: usize> GhostLayer<D> {
     /// The reverse of [`Self::copy_field`] for a minimum: every owned entry of
     /// `field` becomes the least of itself and all its ghost copies' values,
     /// here and on the ranks that hold copies of it.
-    pub fn min_into_owners(&self, field: &mut [f64], n_real: usize) {
+    pub fn min_into_owners(&self, field: &mut [f64], n_owned: usize) {
         for (g, o) in self.origins.iter().enumerate() {
-            field[o.source] = field[o.source].min(field[n_real + g]);
+            field[o.source] = field[o.source].min(field[n_owned + g]);
         }
         if self.comm.size() > 1 {
             let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
             let b = &mut *b;
             b.send.resize_with(self.sends.len(), Vec::new);
-            let mut at = n_real + self.origins.len();
+            let mut at = n_owned + self.origins.len();
             for (r, &count) in self.received.iter().enumerate() {
                 b.send[r].clear();
                 b.send[r].extend_from_slice(&field[at..at + count]);
@@ -373,7 +373,7 @@ impl<const D: usize> GhostLayer<D> {
                 p.pack_visible(i, shift, out)
             });
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
-            let (mut at, mut d) = (0, parts.n_real + self.origins.len());
+            let (mut at, mut d) = (0, parts.n_owned + self.origins.len());
             while at < b.recv.len() {
                 at += parts.unpack_visible(d, &b.recv[at..]);
                 d += 1;
@@ -382,9 +382,9 @@ impl<const D: usize> GhostLayer<D> {
     }
 
     /// Copies one per-entry array's owned values into its ghost entries.
-    pub fn copy_field(&self, field: &mut [f64], n_real: usize) {
+    pub fn copy_field(&self, field: &mut [f64], n_owned: usize) {
         for (g, o) in self.origins.iter().enumerate() {
-            field[n_real + g] = field[o.source];
+            field[n_owned + g] = field[o.source];
         }
         if self.comm.size() > 1 {
             let mut b = self.buffers.lock().unwrap_or_else(|e| e.into_inner());
@@ -395,7 +395,7 @@ impl<const D: usize> GhostLayer<D> {
                 b.send[r].extend(list.iter().map(|&(i, _)| field[i as usize]));
             }
             self.comm.exchange(&b.send, &mut b.recv, &mut b.counts);
-            let first = n_real + self.origins.len();
+            let first = n_owned + self.origins.len();
             field[first..first + b.recv.len()].copy_from_slice(&b.recv);
         }
     }
@@ -405,11 +405,11 @@ impl<const D: usize> GhostLayer<D> {
     /// whose own copy is also here (so an in-place sweep sees its own
     /// updates), the entry itself otherwise (refreshed by [`Self::copy_field`]).
     #[inline]
-    pub fn resolve(&self, j: usize, n_real: usize) -> usize {
-        if j < n_real {
+    pub fn resolve(&self, j: usize, n_owned: usize) -> usize {
+        if j < n_owned {
             j
         } else {
-            self.canonical[j - n_real] as usize
+            self.canonical[j - n_owned] as usize
         }
     }
 

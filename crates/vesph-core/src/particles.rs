@@ -1,25 +1,26 @@
 //! Structure-of-arrays particle storage.
 //!
-//! Entries `0..n_real` are the particles this process owns; entries
-//! `n_real..len()` are ghosts (periodic images, wall particles, or, later,
+//! Entries `0..n_owned` are the particles this process owns; entries
+//! `n_owned..len()` are ghosts (periodic images, wall particles, or, later,
 //! copies received from other MPI ranks), laid down by [`crate::ghosts`].
 //! Ghost entries are refreshed copies: a pass reads them like any other
 //! neighbour, and never writes them.
 
 use crate::geometry::Vector;
 
-/// The particle arrays. Energies are extensive: `energy[i] = U_i = m_i u_i`.
+/// The particle arrays. Energies are extensive: `thermal_energy[i] = U_i = m_i u_i`.
 #[derive(Clone, Debug, Default)]
 pub struct Particles<const D: usize> {
     /// number of owned (non-ghost) particles
-    pub n_real: usize,
+    pub n_owned: usize,
     pub id: Vec<u64>,
     pub position: Vec<Vector<D>>,
     /// velocity used by the force passes (the predicted full-step value)
     pub velocity: Vec<Vector<D>>,
     pub mass: Vec<f64>,
-    /// internal energy U = m u used by the force passes
-    pub energy: Vec<f64>,
+    /// the extensive thermal energy U = m u (the specific u is U / m), as
+    /// used by the force passes
+    pub thermal_energy: Vec<f64>,
     /// smoothing length h (support radius H = gamma_K h)
     pub h: Vec<f64>,
     /// the scheme's weight Z (notes [1], [14])
@@ -34,9 +35,10 @@ pub struct Particles<const D: usize> {
     pub sound_speed: Vec<f64>,
     /// grad-h correction f_i = [1 + h/(D y) dy/dh]^-1 (Springel & Hernquist 2002)
     pub grad_h: Vec<f64>,
-    /// (div v)_i estimated with the weights Z
-    pub div_v: Vec<f64>,
-    /// |curl v|_i estimated with the weights Z
+    /// (div v)_i estimated with the weights Z by the smoothing pass (notes
+    /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]
+    pub balsara_div_v: Vec<f64>,
+    /// |curl v|_i estimated with the weights Z, for the Balsara switch
     pub curl_v: Vec<f64>,
     /// Balsara (1995) switch in [0, 1]
     pub balsara: Vec<f64>,
@@ -51,10 +53,12 @@ pub struct Particles<const D: usize> {
     pub signal_velocity: Vec<f64>,
     /// velocity after the first half kick
     pub velocity_half: Vec<Vector<D>>,
-    /// energy after the first half kick
-    pub energy_half: Vec<f64>,
-    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij from the force pass (notes [6], [18])
-    pub velocity_divergence: Vec<f64>,
+    /// thermal energy U after the first half kick
+    pub thermal_energy_half: Vec<f64>,
+    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the volumes V from the force
+    /// pass (notes [6], [18]): drives dV/dt, dZ/dt and the drift of V and h
+    /// with individual steps; compare [`Self::balsara_div_v`]
+    pub div_v_volume: Vec<f64>,
     /// the part of dU/dt due to artificial viscosity
     pub viscous_heating: Vec<f64>,
     /// a scheme's own evolved variable (Z for `pa` evolve, V for `volume`), kicked
@@ -96,7 +100,7 @@ macro_rules! for_each_copied_field {
             $body;
         }
         {
-            let $v = &mut $p.energy;
+            let $v = &mut $p.thermal_energy;
             $body;
         }
         {
@@ -132,7 +136,7 @@ macro_rules! for_each_copied_field {
             $body;
         }
         {
-            let $v = &mut $p.div_v;
+            let $v = &mut $p.balsara_div_v;
             $body;
         }
         {
@@ -170,11 +174,11 @@ macro_rules! for_each_owned_field {
             $body;
         }
         {
-            let $v = &mut $p.energy_half;
+            let $v = &mut $p.thermal_energy_half;
             $body;
         }
         {
-            let $v = &mut $p.velocity_divergence;
+            let $v = &mut $p.div_v_volume;
             $body;
         }
         {
@@ -220,25 +224,25 @@ impl<const D: usize> Particles<D> {
         self.position.is_empty()
     }
 
-    /// Builds owned particles from the initial conditions (`energy` is U = m u).
+    /// Builds owned particles from the initial conditions (`thermal_energy` is U = m u).
     pub fn from_state(
         position: Vec<Vector<D>>,
         velocity: Vec<Vector<D>>,
         mass: Vec<f64>,
-        energy: Vec<f64>,
+        thermal_energy: Vec<f64>,
         h: Vec<f64>,
         id: Vec<u64>,
     ) -> Self {
         let n = position.len();
         Particles {
-            n_real: n,
+            n_owned: n,
             id,
             position,
             velocity_half: velocity.clone(),
             velocity,
             mass,
-            energy_half: energy.clone(),
-            energy,
+            thermal_energy_half: thermal_energy.clone(),
+            thermal_energy,
             h,
             weight: vec![0.0; n],
             smoothed: vec![0.0; n],
@@ -247,14 +251,14 @@ impl<const D: usize> Particles<D> {
             pressure: vec![0.0; n],
             sound_speed: vec![0.0; n],
             grad_h: vec![1.0; n],
-            div_v: vec![0.0; n],
+            balsara_div_v: vec![0.0; n],
             curl_v: vec![0.0; n],
             balsara: vec![1.0; n],
             neighbours: vec![0; n],
             acceleration: vec![[0.0; D]; n],
             heating: vec![0.0; n],
             signal_velocity: vec![0.0; n],
-            velocity_divergence: vec![0.0; n],
+            div_v_volume: vec![0.0; n],
             viscous_heating: vec![0.0; n],
             evolved: vec![0.0; n],
             evolved_half: vec![0.0; n],
@@ -267,7 +271,7 @@ impl<const D: usize> Particles<D> {
 
     /// Drops every ghost entry (capacity is kept, so re-adding does not allocate).
     pub fn truncate_ghosts(&mut self) {
-        let n = self.n_real;
+        let n = self.n_owned;
         self.position.truncate(n);
         for_each_copied_field!(self, v => v.truncate(n));
     }
@@ -284,7 +288,7 @@ impl<const D: usize> Particles<D> {
 
     /// Copies every neighbour-visible field from its source into each ghost.
     pub fn refresh_ghosts(&mut self, origins: &[GhostOrigin<D>]) {
-        let n = self.n_real;
+        let n = self.n_owned;
         for (g, o) in origins.iter().enumerate() {
             let (d, s) = (n + g, o.source);
             let mut x = self.position[s];
@@ -304,7 +308,7 @@ impl<const D: usize> Particles<D> {
             let tmp: Vec<T> = order.iter().map(|&i| v[i]).collect();
             v.copy_from_slice(&tmp);
         }
-        debug_assert_eq!(self.len(), self.n_real);
+        debug_assert_eq!(self.len(), self.n_owned);
         apply(&mut self.position, order);
         for_each_copied_field!(self, v => apply(v, order));
         for_each_owned_field!(self, v => apply(v, order));
@@ -345,10 +349,10 @@ impl<const D: usize> Particles<D> {
     /// Appends an owned particle from packed words (no ghosts may be present);
     /// returns the words read.
     pub fn push_owned(&mut self, w: &[f64]) -> usize {
-        debug_assert_eq!(self.len(), self.n_real);
+        debug_assert_eq!(self.len(), self.n_owned);
         let mut at = self.push_visible(w);
         for_each_owned_field!(self, v => v.push(Words::take(w, &mut at)));
-        self.n_real += 1;
+        self.n_owned += 1;
         at
     }
 
@@ -361,11 +365,11 @@ impl<const D: usize> Particles<D> {
                 keep[k - 1]
             });
         }
-        debug_assert_eq!(self.len(), self.n_real);
+        debug_assert_eq!(self.len(), self.n_owned);
         apply(&mut self.position, keep);
         for_each_copied_field!(self, v => apply(v, keep));
         for_each_owned_field!(self, v => apply(v, keep));
-        self.n_real = self.position.len();
+        self.n_owned = self.position.len();
     }
 }
 

@@ -30,7 +30,7 @@ use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::{Kernel, KernelKind};
 use crate::particles::Particles;
-use crate::scheme::{DensityPass, Scheme, SchemeChoice, VolumeReport};
+use crate::scheme::{Scheme, SchemeChoice, VolumePass, VolumeReport};
 use crate::sfc;
 use crate::smoothing::{Reach, SmoothingSettings};
 use crate::viscosity::Viscosity;
@@ -63,8 +63,8 @@ fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) -> bool
     for k in 0..D {
         p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
     }
-    let (u, limited) = advance_energy(p.energy_half[i], half * p.heating[i]);
-    p.energy[i] = u;
+    let (u, limited) = advance_energy(p.thermal_energy_half[i], half * p.heating[i]);
+    p.thermal_energy[i] = u;
     p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
     limited
 }
@@ -285,7 +285,7 @@ impl<const D: usize> Simulation<D> {
         let b = ic.sim_box;
         let mut parts = ic.into_particles(config.smoothing.eta);
         let domain = take_own_share(&mut parts, &b, comm.as_ref());
-        let n = parts.n_real;
+        let n = parts.n_owned;
 
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
@@ -344,19 +344,19 @@ impl<const D: usize> Simulation<D> {
         state: &[f64],
     ) -> Result<()> {
         let p = &mut self.parts;
-        p.n_real = p.position.len();
-        let n = p.n_real;
+        p.n_owned = p.position.len();
+        let n = p.n_owned;
         let lens = [
             p.id.len(),
             p.velocity.len(),
             p.mass.len(),
-            p.energy.len(),
+            p.thermal_energy.len(),
             p.h.len(),
             p.volume.len(),
             p.acceleration.len(),
             p.heating.len(),
             p.velocity_half.len(),
-            p.energy_half.len(),
+            p.thermal_energy_half.len(),
             p.evolved.len(),
             p.evolved_half.len(),
             p.evolved_rate.len(),
@@ -403,11 +403,11 @@ impl<const D: usize> Simulation<D> {
 
     /// Number of owned particles.
     pub fn len(&self) -> usize {
-        self.parts.n_real
+        self.parts.n_owned
     }
 
     pub fn is_empty(&self) -> bool {
-        self.parts.n_real == 0
+        self.parts.n_owned == 0
     }
 
     /// The step the next call to [`Self::step`] would take without a limit.
@@ -418,7 +418,7 @@ impl<const D: usize> Simulation<D> {
     /// Largest support radius over owned particles.
     fn max_support(&self) -> f64 {
         let g = self.kernel.support_ratio();
-        let local = self.parts.h[..self.parts.n_real]
+        let local = self.parts.h[..self.parts.n_owned]
             .iter()
             .fold(0.0f64, |a, &h| a.max(g * h));
         self.comm.max_f64(local)
@@ -429,7 +429,7 @@ impl<const D: usize> Simulation<D> {
     /// and count), so that a serial run and any decomposition bin each
     /// particle into the same cell.
     fn cell_frame(&self, min_cell: f64) -> CellFrame<D> {
-        let (lo, hi) = cells::bounds(&self.parts.position[..self.parts.n_real]);
+        let (lo, hi) = cells::bounds(&self.parts.position[..self.parts.n_owned]);
         // [-lo, hi] in one maximum over the ranks
         let mut v = [0.0; 6];
         for k in 0..D {
@@ -461,7 +461,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Number of particles over all ranks.
     pub fn global_len(&self) -> usize {
-        self.comm.sum_f64(self.parts.n_real as f64) as usize
+        self.comm.sum_f64(self.parts.n_owned as f64) as usize
     }
 
     /// The ranks this simulation runs on.
@@ -471,7 +471,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Marks every owned particle active (the global step, and synchronisation points).
     fn activate_all(&mut self) {
-        let n = self.parts.n_real;
+        let n = self.parts.n_owned;
         if self.all_active && self.active.len() == n {
             return;
         }
@@ -519,7 +519,7 @@ impl<const D: usize> Simulation<D> {
             self.grid.build(&self.parts.position, &self.parts.id, frame);
             self.timings.neighbours += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            let mut pass = DensityPass {
+            let mut pass = VolumePass {
                 parts: &mut self.parts,
                 ghosts: &self.ghosts,
                 grid: &self.grid,
@@ -614,7 +614,7 @@ impl<const D: usize> Simulation<D> {
     /// Density, pressure, sound speed and the Balsara switch from the volumes.
     fn update_thermodynamics(&mut self) -> Result<()> {
         let p = &mut self.parts;
-        for i in 0..p.n_real {
+        for i in 0..p.n_owned {
             let v = p.volume[i];
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::nonphysical(format!(
@@ -623,12 +623,12 @@ impl<const D: usize> Simulation<D> {
                 )));
             }
             let rho = p.mass[i] / v;
-            let u = p.energy[i] / p.mass[i];
+            let u = p.thermal_energy[i] / p.mass[i];
             p.density[i] = rho;
             p.pressure[i] = self.eos.pressure(rho, u);
             p.sound_speed[i] = self.eos.sound_speed(rho, u);
             p.balsara[i] = self.config.viscosity.balsara_factor(
-                p.div_v[i],
+                p.balsara_div_v[i],
                 p.curl_v[i],
                 p.sound_speed[i],
                 p.h[i],
@@ -643,7 +643,7 @@ impl<const D: usize> Simulation<D> {
         let p = &self.parts;
         let mut dt = self.config.cfl * p.h[i] / p.signal_velocity[i];
         if p.heating[i] < 0.0 {
-            dt = dt.min(0.5 * p.energy[i] / -p.heating[i]);
+            dt = dt.min(0.5 * p.thermal_energy[i] / -p.heating[i]);
         }
         dt.min(self.config.dt_max)
     }
@@ -663,7 +663,8 @@ impl<const D: usize> Simulation<D> {
                 self.all_active = false;
                 self.activate_all();
             }
-            let order = sfc::morton_order(&self.parts.position[..self.parts.n_real], &self.sim_box);
+            let order =
+                sfc::morton_order(&self.parts.position[..self.parts.n_owned], &self.sim_box);
             self.parts.permute(&order);
         }
     }
@@ -736,8 +737,8 @@ impl<const D: usize> Simulation<D> {
 
     fn check_energies_here(&self, pass: &str) -> Result<()> {
         let p = &self.parts;
-        for i in 0..p.n_real {
-            let u = p.energy[i];
+        for i in 0..p.n_owned {
+            let u = p.thermal_energy[i];
             if !(u.is_finite() && u > 0.0) {
                 return Err(Error::nonphysical(format!(
                     "internal energy of particle {} became {u:e} (step {}, {pass} pass, scheme {}); \
@@ -776,10 +777,10 @@ impl<const D: usize> Simulation<D> {
     pub fn totals(&self) -> Totals<D> {
         let p = &self.parts;
         // [mass, kinetic, internal, momentum...]: the same bits on any rank count
-        let sums = order_free_sums::<6>(self.comm.as_ref(), p.n_real, |i| {
+        let sums = order_free_sums::<6>(self.comm.as_ref(), p.n_owned, |i| {
             let m = p.mass[i];
             let v = p.velocity[i];
-            let mut t = [m, 0.0, p.energy[i], 0.0, 0.0, 0.0];
+            let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0];
             let mut v2 = 0.0;
             for k in 0..D {
                 t[3 + k] = m * v[k];

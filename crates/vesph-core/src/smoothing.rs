@@ -39,7 +39,7 @@ pub struct SmoothResult {
     pub h: f64,
     pub smoothed: f64,
     pub grad_h: f64,
-    pub div_v: f64,
+    pub balsara_div_v: f64,
     pub curl_v: f64,
     pub neighbours: u32,
     pub iterations: u32,
@@ -220,7 +220,7 @@ fn finish<const D: usize>(h: f64, s: &Sums, iterations: u32) -> SmoothResult {
         h,
         smoothed: y,
         grad_h,
-        div_v: s.div / y,
+        balsara_div_v: s.div / y,
         curl_v: (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() / y,
         neighbours: s.count,
         iterations,
@@ -233,7 +233,7 @@ struct Results {
     h: *mut f64,
     smoothed: *mut f64,
     grad_h: *mut f64,
-    div_v: *mut f64,
+    balsara_div_v: *mut f64,
     curl_v: *mut f64,
     neighbours: *mut u32,
 }
@@ -251,7 +251,7 @@ impl Results {
             *self.h.add(i) = r.h;
             *self.smoothed.add(i) = r.smoothed;
             *self.grad_h.add(i) = r.grad_h;
-            *self.div_v.add(i) = r.div_v;
+            *self.balsara_div_v.add(i) = r.balsara_div_v;
             *self.curl_v.add(i) = r.curl_v;
             *self.neighbours.add(i) = r.neighbours;
         }
@@ -260,7 +260,7 @@ impl Results {
 
 /// Solves h and y for the owned particles in `active` (every owned particle
 /// when `None`) with the current weights and writes their `h`, `smoothed`,
-/// `grad_h`, `div_v`, `curl_v` and `neighbours` in place.
+/// `grad_h`, `balsara_div_v`, `curl_v` and `neighbours` in place.
 pub fn solve<const D: usize>(
     parts: &mut Particles<D>,
     grid: &CellGrid<D>,
@@ -269,14 +269,14 @@ pub fn solve<const D: usize>(
     reach: Reach,
     active: Option<&[u32]>,
 ) -> Result<SmoothingReport> {
-    let n = active.map_or(parts.n_real, |a| a.len());
+    let n = active.map_or(parts.n_owned, |a| a.len());
     let index = |k: usize| active.map_or(k, |a| a[k] as usize);
     let gamma_k = kernel.support_ratio();
     let out = Results {
         h: parts.h.as_mut_ptr(),
         smoothed: parts.smoothed.as_mut_ptr(),
         grad_h: parts.grad_h.as_mut_ptr(),
-        div_v: parts.div_v.as_mut_ptr(),
+        balsara_div_v: parts.balsara_div_v.as_mut_ptr(),
         curl_v: parts.curl_v.as_mut_ptr(),
         neighbours: parts.neighbours.as_mut_ptr(),
     };

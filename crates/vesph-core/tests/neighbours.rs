@@ -28,10 +28,10 @@ fn from_cells<const D: usize>(
             r2 += (xi[k] - parts.position[j][k]).powi(2);
         }
         if r2 < radius * radius && j != i {
-            let (src, shift) = if j < parts.n_real {
+            let (src, shift) = if j < parts.n_owned {
                 (j, [0.0; D])
             } else {
-                let o = ghosts.origins[j - parts.n_real];
+                let o = ghosts.origins[j - parts.n_owned];
                 (o.source, o.shift)
             };
             let mut img = [0i64; D];

@@ -49,8 +49,8 @@ fn vec_bits<const D: usize>(v: &[[f64; D]]) -> Vec<u64> {
 
 fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulation<D>) {
     let (p, q) = (&a.parts, &b.parts);
-    let n = p.n_real;
-    assert_eq!(n, q.n_real, "{what}: particle counts");
+    let n = p.n_owned;
+    assert_eq!(n, q.n_owned, "{what}: particle counts");
     assert_eq!(p.id[..n], q.id[..n], "{what}: particle order");
     assert_eq!(
         a.time.to_bits(),
@@ -61,7 +61,7 @@ fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulatio
     );
     for (name, x, y) in [
         ("h", &p.h, &q.h),
-        ("energy", &p.energy, &q.energy),
+        ("thermal_energy", &p.thermal_energy, &q.thermal_energy),
         ("volume", &p.volume, &q.volume),
         ("density", &p.density, &q.density),
         ("pressure", &p.pressure, &q.pressure),

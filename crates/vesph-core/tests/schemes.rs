@@ -52,7 +52,7 @@ fn pa_config(alpha: f64, relaxation: Relaxation) -> Config {
 fn residuals<const D: usize>(sim: &Simulation<D>) -> Vec<f64> {
     let p = &sim.parts;
     let k = &sim.kernel;
-    let n = p.n_real;
+    let n = p.n_owned;
     let b = &sim.sim_box;
     (0..n)
         .map(|i| {
@@ -227,7 +227,7 @@ fn pa_with_alpha_one_reproduces_disph_to_round_off() {
                     sim.parts.id[i],
                     sim.parts.position[i],
                     sim.parts.velocity[i],
-                    sim.parts.energy[i],
+                    sim.parts.thermal_energy[i],
                 )
             })
             .collect();

@@ -215,6 +215,14 @@ fn build<const D: usize>(
     Simulation::with_comm(ic, config, comm()).map_err(to_py)
 }
 
+/// (checkpoint name, the name an older checkpoint used) of the renamed particle fields.
+const LEGACY_NAMES: [(&str, &str); 4] = [
+    ("thermal_energy", "energy"),
+    ("thermal_energy_half", "energy_half"),
+    ("balsara_div_v", "div_v"),
+    ("div_v_volume", "velocity_divergence"),
+];
+
 /// An SPH simulation held by the engine.
 #[pyclass(module = "vesph._engine", subclass)]
 struct Engine {
@@ -397,7 +405,7 @@ impl Engine {
         let dim = self.dim();
         dispatch!(&self.inner, s => {
             let p = &s.parts;
-            let n = p.n_real;
+            let n = p.n_owned;
             let vec2 = |v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> {
                 Ok(v.into_pyarray(py).reshape([n, dim])?.into_any())
             };
@@ -406,7 +414,7 @@ impl Engine {
             d.set_item("velocities", vec2(flatten(&p.velocity[..n]))?)?;
             d.set_item("accelerations", vec2(flatten(&p.acceleration[..n]))?)?;
             d.set_item("masses", scalar(&p.mass))?;
-            let u: Vec<f64> = (0..n).map(|i| p.energy[i] / p.mass[i]).collect();
+            let u: Vec<f64> = (0..n).map(|i| p.thermal_energy[i] / p.mass[i]).collect();
             d.set_item("internal_energies", u.into_pyarray(py))?;
             d.set_item("smoothing_lengths", scalar(&p.h))?;
             d.set_item("densities", scalar(&p.density))?;
@@ -488,11 +496,11 @@ impl Engine {
         let dim = self.dim();
         dispatch!(&self.inner, s => {
             let p = &s.parts;
-            let n = p.n_real;
+            let n = p.n_owned;
             macro_rules! scalars { ($($f:ident),*) => { $( d.set_item(stringify!($f), PyArray1::from_slice(py, &p.$f[..n]))?; )* } }
             macro_rules! vectors { ($($f:ident),*) => { $( d.set_item(stringify!($f), flatten(&p.$f[..n]).into_pyarray(py).reshape([n, dim])?)?; )* } }
-            scalars!(mass, energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, div_v, curl_v,
-                     balsara, heating, signal_velocity, energy_half, velocity_divergence, viscous_heating, evolved,
+            scalars!(mass, thermal_energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, balsara_div_v, curl_v,
+                     balsara, heating, signal_velocity, thermal_energy_half, div_v_volume, viscous_heating, evolved,
                      evolved_half, evolved_rate, step_length);
             vectors!(position, velocity, acceleration, velocity_half);
             d.set_item("id", PyArray1::from_slice(py, &p.id[..n]))?;
@@ -506,12 +514,22 @@ impl Engine {
         Ok(d)
     }
 
-    /// Restores what `state()` returned (into an engine built with the same settings).
+    /// Restores what `state()` returned (into an engine built with the same
+    /// settings). A checkpoint written before the particle fields were renamed
+    /// is read under the old names ("energy", "energy_half", "div_v",
+    /// "velocity_divergence").
     fn load_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
         let item = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-            state
-                .get_item(k)?
-                .ok_or_else(|| PyValueError::new_err(format!("checkpoint lacks '{k}'")))
+            let old = LEGACY_NAMES
+                .iter()
+                .find(|(new, _)| *new == k)
+                .map(|(_, old)| *old);
+            match (state.get_item(k)?, old) {
+                (Some(v), _) => Some(v),
+                (None, Some(old)) => state.get_item(old)?,
+                (None, None) => None,
+            }
+            .ok_or_else(|| PyValueError::new_err(format!("checkpoint lacks '{k}'")))
         };
         dispatch!(&mut self.inner, s => {
             s.parts.truncate_ghosts();
@@ -523,8 +541,8 @@ impl Engine {
                 let a: PyReadonlyArray2<f64> = item(stringify!($f))?.extract()?;
                 s.parts.$f = vectors(stringify!($f), &a)?;
             } )* } }
-            scalars!(mass, energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, div_v, curl_v,
-                     balsara, heating, signal_velocity, energy_half, velocity_divergence, viscous_heating, evolved,
+            scalars!(mass, thermal_energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, balsara_div_v, curl_v,
+                     balsara, heating, signal_velocity, thermal_energy_half, div_v_volume, viscous_heating, evolved,
                      evolved_half, evolved_rate, step_length);
             vectors!(position, velocity, acceleration, velocity_half);
             let ids: PyReadonlyArray1<u64> = item("id")?.extract()?;

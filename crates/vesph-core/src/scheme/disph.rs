@@ -4,7 +4,7 @@
 //!
 //! The constant (γ-1) of the weight cancels in V and is dropped.
 
-use super::{DensityPass, ForceForm, Scheme, VolumeReport};
+use super::{ForceForm, Scheme, VolumePass, VolumeReport};
 use crate::error::Result;
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -23,10 +23,10 @@ impl<const D: usize> Scheme<D> for Disph {
         true
     }
 
-    fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
+    fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let p = &mut *pass.parts;
         // Z_i = U_i  (notes [1])
-        p.weight[..p.n_real].copy_from_slice(&p.energy[..p.n_real]);
+        p.weight[..p.n_owned].copy_from_slice(&p.thermal_energy[..p.n_owned]);
         let r = pass.smooth()?;
         pass.volumes_from_weights();
         Ok(VolumeReport {

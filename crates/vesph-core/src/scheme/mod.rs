@@ -50,7 +50,7 @@ pub struct VolumeReport {
 /// What a scheme can do during the volume pass: read and write the particles,
 /// and smooth the current weights (ghosts are refreshed before each smoothing,
 /// so a scheme never needs to know where its neighbours come from).
-pub struct DensityPass<'a, const D: usize> {
+pub struct VolumePass<'a, const D: usize> {
     pub parts: &'a mut Particles<D>,
     pub ghosts: &'a GhostLayer<D>,
     pub grid: &'a CellGrid<D>,
@@ -65,7 +65,7 @@ pub struct DensityPass<'a, const D: usize> {
     pub active: Option<&'a [u32]>,
 }
 
-impl<const D: usize> DensityPass<'_, D> {
+impl<const D: usize> VolumePass<'_, D> {
     /// Refreshes ghosts, then solves h and y for the current weights Z. Every
     /// rank returns the same outcome: the largest support anywhere, or an
     /// error if any rank failed (so that none waits for the others).
@@ -113,7 +113,7 @@ impl<const D: usize> DensityPass<'_, D> {
         let p = &mut *self.parts;
         match self.active {
             None => {
-                for i in 0..p.n_real {
+                for i in 0..p.n_owned {
                     p.volume[i] = p.weight[i] / p.smoothed[i];
                 }
             }
@@ -147,7 +147,7 @@ pub trait Scheme<const D: usize>: Send + Sync {
         [0.0; D]
     }
     /// Computes every owned particle's volume, h and y at the current positions.
-    fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport>;
+    fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport>;
     /// After the force pass: the rate of the scheme's evolved variable
     /// (`parts.evolved_rate`). Schemes that evolve nothing leave it at zero.
     fn rates(&self, _parts: &mut Particles<D>, _eos: &dyn EquationOfState) {}

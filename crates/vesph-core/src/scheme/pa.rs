@@ -17,7 +17,7 @@
 //! viscous heating, dZ/dt = Z α (dU/dt)_visc / U; it is evolved without
 //! re-synchronisation.
 
-use super::{DensityPass, ForceForm, Scheme, VolumeReport};
+use super::{ForceForm, Scheme, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
 use crate::particles::Particles;
@@ -142,11 +142,11 @@ impl PressurePower {
     /// The fixed-point iteration [31], [32], from `smoothed` as the first y.
     fn iterate<const D: usize>(
         &mut self,
-        pass: &mut DensityPass<'_, D>,
+        pass: &mut VolumePass<'_, D>,
         report: &mut VolumeReport,
     ) -> Result<()> {
         let (alpha, eos) = (self.s.alpha, pass.eos);
-        let n = pass.parts.n_real;
+        let n = pass.parts.n_owned;
         self.y_old.clear();
         self.y_old.extend_from_slice(&pass.parts.smoothed[..n]);
         let mut best = (f64::INFINITY, 0u32);
@@ -157,7 +157,7 @@ impl PressurePower {
             for i in 0..n {
                 // Z_i = y_i V(p = y_i^(1/α), U_i)   [29], [31]
                 let y = self.y_old[i];
-                let z = y * eos.volume_for_pressure(y.powf(1.0 / alpha), p.energy[i]);
+                let z = y * eos.volume_for_pressure(y.powf(1.0 / alpha), p.thermal_energy[i]);
                 if !(z.is_finite() && z > 0.0) {
                     bad = Some((i, y, z));
                     break;
@@ -244,17 +244,17 @@ impl<const D: usize> Scheme<D> for PressurePower {
         ForceForm::VolumeElement
     }
 
-    fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
+    fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let mode = self.mode(pass.eos);
         self.synced = false;
         let mut report = VolumeReport::default();
-        let n = pass.parts.n_real;
+        let n = pass.parts.n_owned;
         match mode {
             Mode::Disph => {
                 let g1 = pass.eos.gamma() - 1.0;
                 let p = &mut *pass.parts;
                 for i in 0..n {
-                    p.weight[i] = g1 * p.energy[i];
+                    p.weight[i] = g1 * p.thermal_energy[i];
                 }
             }
             Mode::Entropy | Mode::Evolve => {
@@ -267,7 +267,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                     let g1 = pass.eos.gamma() - 1.0;
                     let p = &mut *pass.parts;
                     for i in 0..n {
-                        p.weight[i] = g1 * p.energy[i];
+                        p.weight[i] = g1 * p.thermal_energy[i];
                     }
                     let r = pass.smooth()?;
                     report.h_iterations = r.max_iterations;
@@ -279,7 +279,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                     for i in 0..n {
                         let pressure = pass.eos.pressure(
                             p.mass[i] * p.smoothed[i] / p.weight[i],
-                            p.energy[i] / p.mass[i],
+                            p.thermal_energy[i] / p.mass[i],
                         );
                         p.volume[i] = pressure;
                         p_max = p_max.max(pressure);
@@ -313,7 +313,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
 
     fn rates(&self, parts: &mut Particles<D>, eos: &dyn EquationOfState) {
         let alpha = self.s.alpha;
-        let n = parts.n_real;
+        let n = parts.n_owned;
         let entropy = eos.is_ideal() && (alpha * eos.gamma() - 1.0).abs() < 1e-12;
         let evolving = entropy || matches!(self.s.z_update, ZUpdate::Evolve { .. });
         for i in 0..n {
@@ -321,12 +321,12 @@ impl<const D: usize> Scheme<D> for PressurePower {
                 0.0
             } else if entropy {
                 // Z ∝ A^(1/γ): only viscous heating changes it
-                parts.evolved[i] * alpha * parts.viscous_heating[i] / parts.energy[i]
+                parts.evolved[i] * alpha * parts.viscous_heating[i] / parts.thermal_energy[i]
             } else {
                 // dZ/dt = Z [(1-α) ∇·v + α (dU/dt)/U]   (formulations.md §3)
                 parts.evolved[i]
-                    * ((1.0 - alpha) * parts.velocity_divergence[i]
-                        + alpha * parts.heating[i] / parts.energy[i])
+                    * ((1.0 - alpha) * parts.div_v_volume[i]
+                        + alpha * parts.heating[i] / parts.thermal_energy[i])
             };
         }
     }
@@ -350,7 +350,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
     fn end_step(&mut self, parts: &mut Particles<D>) {
         if std::mem::take(&mut self.synced) {
             // this step iterated: its Z is the state the next steps evolve
-            let n = parts.n_real;
+            let n = parts.n_owned;
             parts.evolved[..n].copy_from_slice(&parts.weight[..n]);
         }
         self.steps_since_sync += 1;

@@ -3,7 +3,7 @@
 //! Forces use the Lagrangian grad-h form (Springel & Hernquist 2002, eq. 7;
 //! Price 2012, eq. 61), selected by [`ForceForm::GradH`].
 
-use super::{DensityPass, ForceForm, Scheme, VolumeReport};
+use super::{ForceForm, Scheme, VolumePass, VolumeReport};
 use crate::error::Result;
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -22,9 +22,9 @@ impl<const D: usize> Scheme<D> for Ssph {
         true
     }
 
-    fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
+    fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let p = &mut *pass.parts;
-        p.weight[..p.n_real].copy_from_slice(&p.mass[..p.n_real]);
+        p.weight[..p.n_owned].copy_from_slice(&p.mass[..p.n_owned]);
         let r = pass.smooth()?;
         pass.volumes_from_weights();
         Ok(VolumeReport {

@@ -16,7 +16,7 @@ impl<const D: usize> Simulation<D> {
     pub(super) fn global_step(&mut self, dt: f64) -> Result<f64> {
         self.activate_all();
         let half = 0.5 * dt;
-        let n = self.parts.n_real;
+        let n = self.parts.n_owned;
         let clock = Instant::now();
         {
             let p = &mut self.parts;
@@ -29,9 +29,9 @@ impl<const D: usize> Simulation<D> {
                     p.velocity[i][k] = vh + half * p.acceleration[i][k];
                 }
                 self.sim_box.wrap(&mut p.position[i]);
-                let uh = p.energy[i] + half * p.heating[i];
-                p.energy_half[i] = uh;
-                p.energy[i] = advance_energy(uh, half * p.heating[i]).0;
+                let uh = p.thermal_energy[i] + half * p.heating[i];
+                p.thermal_energy_half[i] = uh;
+                p.thermal_energy[i] = advance_energy(uh, half * p.heating[i]).0;
                 // the scheme's own variable, kicked and predicted the same way
                 let zh = p.evolved[i] + half * p.evolved_rate[i];
                 p.evolved_half[i] = zh;
@@ -66,7 +66,7 @@ impl<const D: usize> Simulation<D> {
             return dt;
         }
         let local =
-            (0..self.parts.n_real).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
+            (0..self.parts.n_owned).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
         self.comm.min_f64(local)
     }
 }

@@ -58,7 +58,7 @@ fn open_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) {
     for k in 0..D {
         p.velocity_half[i][k] = p.velocity[i][k] + half * p.acceleration[i][k];
     }
-    p.energy_half[i] = p.energy[i] + half * p.heating[i];
+    p.thermal_energy_half[i] = p.thermal_energy[i] + half * p.heating[i];
     p.evolved_half[i] = p.evolved[i] + half * p.evolved_rate[i];
 }
 
@@ -68,7 +68,7 @@ impl<const D: usize> Simulation<D> {
     /// stored in `parts.step_length`. Returns the cycle length to take next
     /// (the same on every rank).
     pub(super) fn plan_steps(&mut self) -> f64 {
-        let n = self.parts.n_real;
+        let n = self.parts.n_owned;
         self.activate_all();
         self.limiter_scratch.wanted.clear();
         for i in 0..n {
@@ -99,7 +99,7 @@ impl<const D: usize> Simulation<D> {
     /// `current` steps; leaves in `cap[i]` each owned particle's wake-up (∞
     /// for none), its ghosts' wake-ups here and on other ranks included.
     fn run_limiter(&mut self) {
-        let (n, len) = (self.parts.n_real, self.parts.len());
+        let (n, len) = (self.parts.n_owned, self.parts.len());
         self.limiter_scratch.current.resize(len, 0.0);
         self.ghosts.copy_field(&mut self.limiter_scratch.current, n);
         if self.limiter_scratch.wake.len() != len {
@@ -146,7 +146,7 @@ impl<const D: usize> Simulation<D> {
 
     /// One cycle of length `cycle` through every occupied time bin.
     pub(super) fn cycle(&mut self, cycle: f64) -> Result<f64> {
-        let n = self.parts.n_real;
+        let n = self.parts.n_owned;
         let tick = cycle / CYCLE_TICKS as f64;
         let clock = Instant::now();
         {
@@ -213,7 +213,7 @@ impl<const D: usize> Simulation<D> {
         let dt = (next - now) as f64 * tick;
         let p = &mut self.parts;
         let inv_dim = 1.0 / D as f64;
-        for i in 0..p.n_real {
+        for i in 0..p.n_owned {
             let (begin, end) = (p.step_begin[i], p.step_end[i]);
             // time since the middle of the particle's step (integer differences stay exact)
             let since_mid = ((next - begin) as f64 - 0.5 * (end - begin) as f64) * tick;
@@ -222,10 +222,11 @@ impl<const D: usize> Simulation<D> {
                 p.velocity[i][k] = p.velocity_half[i][k] + since_mid * p.acceleration[i][k];
             }
             self.sim_box.wrap(&mut p.position[i]);
-            p.energy[i] = advance_energy(p.energy_half[i], since_mid * p.heating[i]).0;
+            p.thermal_energy[i] =
+                advance_energy(p.thermal_energy_half[i], since_mid * p.heating[i]).0;
             p.evolved[i] = p.evolved_half[i] + since_mid * p.evolved_rate[i];
             if end != next {
-                let growth = (p.velocity_divergence[i] * dt).exp();
+                let growth = (p.div_v_volume[i] * dt).exp();
                 p.volume[i] *= growth;
                 p.h[i] *= growth.powf(inv_dim);
             }
@@ -245,7 +246,7 @@ impl<const D: usize> Simulation<D> {
     /// New steps for the active particles at tick `now` (CFL, limiter,
     /// alignment), their opening half kicks, and the limiter's wake-ups.
     fn open_active(&mut self, now: u64, tick: f64) -> Result<()> {
-        let n = self.parts.n_real;
+        let n = self.parts.n_owned;
         self.limiter_scratch.wanted.clear();
         for k in 0..self.active.len() {
             let dt = self.particle_step(self.active[k] as usize);
@@ -295,7 +296,7 @@ impl<const D: usize> Simulation<D> {
                     for c in 0..D {
                         p.velocity_half[i][c] += shift * p.acceleration[i][c];
                     }
-                    p.energy_half[i] += shift * p.heating[i];
+                    p.thermal_energy_half[i] += shift * p.heating[i];
                     p.evolved_half[i] += shift * p.evolved_rate[i];
                     p.step_end[i] = end;
                     self.timings.wakeups += 1;

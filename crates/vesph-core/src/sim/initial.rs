@@ -119,12 +119,19 @@ impl<const D: usize> InitialState<D> {
             let volume: f64 = (0..D).map(|k| b.length(k)).product();
             vec![eta * (volume / n as f64).powf(1.0 / D as f64); n]
         });
-        let energy: Vec<f64> = self
+        let thermal_energy: Vec<f64> = self
             .mass
             .iter()
             .zip(&self.internal_energy)
             .map(|(m, u)| m * u)
             .collect();
-        Particles::from_state(self.position, self.velocity, self.mass, energy, h, id)
+        Particles::from_state(
+            self.position,
+            self.velocity,
+            self.mass,
+            thermal_energy,
+            h,
+            id,
+        )
     }
 }

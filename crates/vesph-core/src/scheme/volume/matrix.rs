@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 
 use crate::geometry::{cross, dot, sub};
-use crate::scheme::DensityPass;
+use crate::scheme::VolumePass;
 
 /// A pointer shared by threads that write disjoint ranges.
 #[derive(Clone, Copy)]
@@ -35,10 +35,10 @@ pub struct SparseRows {
 impl SparseRows {
     /// Builds the rows of every owned particle, then of the entries `extra`:
     /// pairs with r < max(H_i, H_j).
-    pub fn build<const D: usize>(&mut self, pass: &DensityPass<'_, D>, search: f64, extra: &[u32]) {
+    pub fn build<const D: usize>(&mut self, pass: &VolumePass<'_, D>, search: f64, extra: &[u32]) {
         let p = &*pass.parts;
         let (k, grid) = (pass.kernel, pass.grid);
-        let owned = p.n_real;
+        let owned = p.n_owned;
         let n = owned + extra.len();
         let entry = |r: usize| {
             if r < owned {
@@ -138,7 +138,7 @@ impl SparseRows {
     /// (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i)   (notes [18] with Z = V, y = 1).
     pub fn divergence_curl<const D: usize>(
         &self,
-        pass: &DensityPass<'_, D>,
+        pass: &VolumePass<'_, D>,
         i: usize,
         volume_of: impl Fn(usize) -> f64,
     ) -> (f64, f64, u32) {

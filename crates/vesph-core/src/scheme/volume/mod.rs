@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use self::colour::ColourCells;
 use self::matrix::{Shared, SparseRows};
-use super::{DensityPass, ForceForm, Scheme, VolumeReport};
+use super::{ForceForm, Scheme, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, ErrorKind, Result};
 use crate::particles::Particles;
@@ -122,8 +122,8 @@ impl VolumeScheme {
     /// One SOR sweep in cell-parity order (see [`colour`]), each cell's
     /// particles in ID order. A cell holding particles of several MPI ranks is
     /// swept whole by each of them, so the sweep does not depend on the split.
-    fn sor_sweep<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>, omega: f64) {
-        let n = pass.parts.n_real;
+    fn sor_sweep<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>, omega: f64) {
+        let n = pass.parts.n_owned;
         let ghosts = pass.ghosts;
         for colour in 0..(1usize << D) {
             let shared = Shared(pass.parts.volume.as_mut_ptr());
@@ -155,8 +155,8 @@ impl VolumeScheme {
     }
 
     /// `out_i = (A x)_i` for the owned particles.
-    fn product<const D: usize>(&self, pass: &DensityPass<'_, D>, x: &[f64], out: &mut [f64]) {
-        let (ghosts, n) = (pass.ghosts, pass.parts.n_real);
+    fn product<const D: usize>(&self, pass: &VolumePass<'_, D>, x: &[f64], out: &mut [f64]) {
+        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
         out[..n].par_iter_mut().enumerate().for_each(|(i, o)| {
             let (off, diag) = self.rows.row(i, |j| x[ghosts.resolve(j, n)]);
             *o = off + diag * x[i];
@@ -167,8 +167,8 @@ impl VolumeScheme {
     /// `sweeps`, then on until the recursive residual max_i |r_i| is below half
     /// the tolerance (the true residual drifts from it by rounding) or `max_sweeps`.
     /// Returns the iterations taken.
-    fn cg<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>) -> u32 {
-        let n = pass.parts.n_real;
+    fn cg<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>) -> u32 {
+        let n = pass.parts.n_owned;
         let comm = pass.ghosts.comm();
         self.cg_r.resize(n, 0.0);
         self.cg_p.resize(pass.parts.len(), 0.0);
@@ -212,8 +212,8 @@ impl VolumeScheme {
     }
 
     /// The residual max_i |Σ_j V_j W_ij - 1| and its particle.
-    fn residual<const D: usize>(&mut self, pass: &DensityPass<'_, D>) -> (f64, usize) {
-        let (ghosts, n) = (pass.ghosts, pass.parts.n_real);
+    fn residual<const D: usize>(&mut self, pass: &VolumePass<'_, D>) -> (f64, usize) {
+        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
         let v = &pass.parts.volume;
         self.residual.resize(n, 0.0);
         let rows = &self.rows;
@@ -237,10 +237,10 @@ impl VolumeScheme {
     }
 
     /// The Balsara inputs with the solved volumes: (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i), |∇×v|_i.
-    fn balsara_inputs<const D: usize>(&mut self, pass: &mut DensityPass<'_, D>) {
-        let (ghosts, n) = (pass.ghosts, pass.parts.n_real);
+    fn balsara_inputs<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>) {
+        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
         self.divcurl.resize(n, (0.0, 0.0, 0));
-        let view: &DensityPass<'_, D> = pass;
+        let view: &VolumePass<'_, D> = pass;
         let rows = &self.rows;
         self.divcurl
             .par_iter_mut()
@@ -250,7 +250,7 @@ impl VolumeScheme {
             });
         let p = &mut *pass.parts;
         for (i, &(div, curl, count)) in self.divcurl.iter().enumerate() {
-            p.div_v[i] = div;
+            p.balsara_div_v[i] = div;
             p.curl_v[i] = curl;
             p.neighbours[i] = count;
         }
@@ -270,8 +270,8 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         std::array::from_fn(|k| self.depth[k])
     }
 
-    fn volumes(&mut self, pass: &mut DensityPass<'_, D>) -> Result<VolumeReport> {
-        let n = pass.parts.n_real;
+    fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
+        let n = pass.parts.n_owned;
         let gamma_k = pass.kernel.support_ratio();
         let mut report = VolumeReport::default();
         if !self.started {
@@ -410,14 +410,14 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
 
     fn end_step(&mut self, parts: &mut Particles<D>) {
         // the next step starts from the solved volumes, advanced by [39]
-        let n = parts.n_real;
+        let n = parts.n_owned;
         parts.evolved[..n].copy_from_slice(&parts.volume[..n]);
     }
 
     fn rates(&self, parts: &mut Particles<D>, _eos: &dyn EquationOfState) {
         // dV_i/dt = V_i (∇·v)_i = -Σ_j V_i V_j v_ij·∇_i W_ij   [39]
-        for i in 0..parts.n_real {
-            parts.evolved_rate[i] = parts.volume[i] * parts.velocity_divergence[i];
+        for i in 0..parts.n_owned {
+            parts.evolved_rate[i] = parts.volume[i] * parts.div_v_volume[i];
         }
     }
 }
