@@ -52,6 +52,15 @@ impl Error {
             message: format!("a support radius of {wanted:e} outgrew the ghost layer"),
         }
     }
+    /// The internal request to rebuild the ghost layer deeper
+    /// ([`ErrorKind::GhostsTooShallow`]); the depth it needs is the scheme's
+    /// [`crate::scheme::Scheme::ghost_depth`], so it carries none.
+    pub fn ghosts_too_shallow() -> Self {
+        Error {
+            kind: ErrorKind::GhostsTooShallow,
+            message: "a scheme's cells reach past the other ranks' copies".into(),
+        }
+    }
     /// The support radius a [`ErrorKind::GhostsTooNarrow`] error asks the ghosts to cover.
     pub fn wanted_reach(&self) -> Option<f64> {
         match self.kind {

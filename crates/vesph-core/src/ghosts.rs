@@ -62,8 +62,6 @@ struct Buffers {
 pub struct GhostLayer<const D: usize> {
     /// periodic images of owned particles, one origin per local ghost
     pub origins: Vec<GhostOrigin<D>>,
-    /// every point within this distance of a rank's particles has its ghosts
-    pub margin: f64,
     /// the extra reach per axis of other ranks' copies (see the module notes)
     depth: Vector<D>,
     comm: Arc<dyn Comm>,
@@ -91,7 +89,6 @@ impl<const D: usize> GhostLayer<D> {
     pub fn with_comm(comm: Arc<dyn Comm>) -> Self {
         GhostLayer {
             origins: Vec::new(),
-            margin: 0.0,
             depth: [0.0; D],
             comm,
             sends: Vec::new(),
@@ -124,7 +121,6 @@ impl<const D: usize> GhostLayer<D> {
         self.origins.clear();
         self.canonical.clear();
         self.foreign.clear();
-        self.margin = margin;
         self.depth = depth;
         self.remote = 0;
         let size = self.comm.size();

@@ -559,6 +559,14 @@ impl<const D: usize> Simulation<D> {
                         ))
                         .context(self.where_("volume")))
                     }
+                    (ErrorKind::GhostsTooShallow, false) => {
+                        return Err(Error::solver(format!(
+                            "the volume scheme's sweep cells kept reaching past the other ranks' \
+                             copies after {MAX_GHOST_REBUILDS} deeper rebuilds of the ghost layer \
+                             (the supports are growing fast, or the state is blowing up)"
+                        ))
+                        .context(self.where_("volume")))
+                    }
                     _ => return Err(e.context(self.where_("volume"))),
                 },
             }

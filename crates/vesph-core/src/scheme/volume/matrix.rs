@@ -9,7 +9,9 @@
 
 use rayon::prelude::*;
 
+use crate::cells::CellGrid;
 use crate::geometry::{cross, dot, sub};
+use crate::particles::Particles;
 use crate::scheme::VolumePass;
 
 /// A pointer shared by threads that write disjoint ranges.
@@ -32,6 +34,32 @@ pub struct SparseRows {
     counts: Vec<u32>,
 }
 
+/// Calls `f(j, r_ij²)` for every neighbour j ≠ i of entry i in the matrix:
+/// r_ij < max(H_i, H_j), the candidates searched within max(`search`, H_i).
+#[inline(always)]
+fn for_each_neighbour<const D: usize>(
+    p: &Particles<D>,
+    grid: &CellGrid<D>,
+    gamma_k: f64,
+    search: f64,
+    i: usize,
+    mut f: impl FnMut(usize, f64),
+) {
+    let xi = p.position[i];
+    let hs = gamma_k * p.h[i];
+    grid.for_each_candidate(&xi, search.max(hs), |j| {
+        if j == i {
+            return;
+        }
+        let d = sub(&xi, &p.position[j]);
+        let r2 = dot(&d, &d);
+        let s = hs.max(gamma_k * p.h[j]);
+        if r2 < s * s {
+            f(j, r2);
+        }
+    });
+}
+
 impl SparseRows {
     /// Builds the rows of every owned particle, then of the entries `extra`:
     /// pairs with r < max(H_i, H_j).
@@ -48,35 +76,13 @@ impl SparseRows {
             }
         };
         let gamma_k = k.support_ratio();
-        let visit = |i: usize, f: &mut dyn FnMut(usize, f64, f64, f64)| {
-            let (xi, hi) = (p.position[i], p.h[i]);
-            let hs = gamma_k * hi;
-            grid.for_each_candidate(&xi, search.max(hs), |j| {
-                if j == i {
-                    return;
-                }
-                let d = sub(&xi, &p.position[j]);
-                let r2 = dot(&d, &d);
-                let s = hs.max(gamma_k * p.h[j]);
-                if r2 < s * s {
-                    let r = r2.sqrt();
-                    let (wi, dwi) = k.w_dw(r, hi);
-                    let a = 0.5 * (wi + k.w(r, p.h[j]));
-                    f(j, a, if r > 0.0 { dwi / r } else { 0.0 }, wi);
-                }
-            });
-        };
+        // the counting pass and the filling pass visit a row's neighbours
+        // through one predicate (`for_each_neighbour`), so they find the same entries
         self.counts.resize(n, 0);
         self.counts.par_iter_mut().enumerate().for_each(|(r, c)| {
             // distances only: the kernel is evaluated once, in the filling pass
-            let i = entry(r);
-            let (xi, hs) = (p.position[i], gamma_k * p.h[i]);
             let mut m = 0;
-            grid.for_each_candidate(&xi, search.max(hs), |j| {
-                let d = sub(&xi, &p.position[j]);
-                let s = hs.max(gamma_k * p.h[j]);
-                m += (j != i && dot(&d, &d) < s * s) as u32;
-            });
+            for_each_neighbour(p, grid, gamma_k, search, entry(r), |_, _| m += 1);
             *c = m;
         });
         self.offsets.clear();
@@ -104,12 +110,18 @@ impl SparseRows {
             .for_each(|(r, diag)| {
                 let (cols, vals, grads, dens) = (cols, vals, grads, dens);
                 let i = entry(r);
-                let mut at = offsets[r];
-                let mut n_i = k.w(0.0, p.h[i]);
-                visit(i, &mut |j, a, g, w| {
-                    n_i += w;
-                    // SAFETY: row r owns entries offsets[r]..offsets[r+1], and the
-                    // second visit finds the same neighbours as the counting one.
+                let (mut at, end) = (offsets[r], offsets[r + 1]);
+                let hi = p.h[i];
+                let mut n_i = k.w(0.0, hi);
+                for_each_neighbour(p, grid, gamma_k, search, i, |j, r2| {
+                    let dist = r2.sqrt();
+                    let (wi, dwi) = k.w_dw(dist, hi);
+                    let a = 0.5 * (wi + k.w(dist, p.h[j]));
+                    let g = if dist > 0.0 { dwi / dist } else { 0.0 };
+                    n_i += wi;
+                    debug_assert!(at < end, "row {r} has more neighbours than counted");
+                    // SAFETY: row r owns entries offsets[r]..offsets[r+1], and this
+                    // visit finds the same neighbours as the counting one (one predicate).
                     unsafe {
                         *cols.0.add(at) = j as u32;
                         *vals.0.add(at) = a;
@@ -117,6 +129,7 @@ impl SparseRows {
                     }
                     at += 1;
                 });
+                debug_assert_eq!(at, end, "row {r} has fewer neighbours than counted");
                 *diag = k.w(0.0, p.h[i]);
                 // SAFETY: entry r belongs to this row alone
                 unsafe { *dens.0.add(r) = n_i };

@@ -28,7 +28,7 @@ use self::colour::ColourCells;
 use self::matrix::{Shared, SparseRows};
 use super::{ForceForm, Scheme, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
-use crate::error::{Error, ErrorKind, Result};
+use crate::error::{Error, Result};
 use crate::particles::Particles;
 
 /// The linear solver.
@@ -329,13 +329,8 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
                 self.depth[k] = 1.1 * self.colours.size(k);
             }
             if (0..D).any(|k| self.colours.size(k) > complete[k]) {
-                return Err(Error {
-                    kind: ErrorKind::GhostsTooShallow,
-                    message: format!(
-                        "colour cells of {:?} reach past the other ranks' copies",
-                        &self.depth[..D]
-                    ),
-                });
+                // the ghost layer is rebuilt to `self.depth` (just set) and the volumes solved again
+                return Err(Error::ghosts_too_shallow());
             }
             self.rows.build(pass, max_support, self.colours.shared());
         } else {
