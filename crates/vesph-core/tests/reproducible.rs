@@ -45,8 +45,8 @@ fn bits(v: &[f64]) -> Vec<u64> {
 
 fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulation<D>) {
     let (p, q) = (&a.parts, &b.parts);
-    let n = p.n_real;
-    assert_eq!(n, q.n_real, "{what}: particle counts");
+    let n = p.n_owned;
+    assert_eq!(n, q.n_owned, "{what}: particle counts");
     assert_eq!(p.id[..n], q.id[..n], "{what}: particle order");
     let fields: [(&str, &[f64], &[f64]); 10] = [
         (
@@ -55,7 +55,11 @@ fn assert_same_bits<const D: usize>(what: &str, a: &Simulation<D>, b: &Simulatio
             std::slice::from_ref(&b.time),
         ),
         ("h", &p.h[..n], &q.h[..n]),
-        ("energy", &p.energy[..n], &q.energy[..n]),
+        (
+            "thermal_energy",
+            &p.thermal_energy[..n],
+            &q.thermal_energy[..n],
+        ),
         ("volume", &p.volume[..n], &q.volume[..n]),
         ("density", &p.density[..n], &q.density[..n]),
         ("pressure", &p.pressure[..n], &q.pressure[..n]),
