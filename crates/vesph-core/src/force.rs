@@ -2,7 +2,9 @@
 //!
 //! One gather loop over each owned particle's neighbours (owned and ghost)
 //! assembles, for the pair (i, j): the kernel gradients at h_i and h_j, the
-//! scheme's pressure term ([`PairForm`]) and the artificial viscosity. Every
+//! scheme's pressure term (its [`PairLaw`], which sits with the scheme:
+//! [`crate::scheme::VolumeElementLaw`] for the notes' form,
+//! `GradHLaw` in `scheme/ssph.rs`) and the artificial viscosity. Every
 //! pair coefficient is symmetric in i and j bit for bit, so the force j
 //! exerts on i is exactly minus the force i exerts on j: momentum is
 //! conserved to round-off.
@@ -15,7 +17,6 @@ use crate::cells::CellGrid;
 use crate::geometry::{dot, sub, Vector};
 use crate::kernel::Kernel;
 use crate::particles::Particles;
-use crate::scheme::ForceForm;
 use crate::viscosity::Viscosity;
 
 /// What the pass produced for one owned particle.
@@ -46,47 +47,14 @@ impl<const D: usize> Default for ForceResult<D> {
     }
 }
 
-/// The pressure part of a pair interaction.
+/// A pair law: the pressure part of a pair interaction, the one thing a
+/// scheme says about its forces.
 ///
 /// With gi = W'(r, h_i)/r and gj = W'(r, h_j)/r (so ∇_i W(r, h) = g dx),
 /// `force` is c with m_i dv_i/dt ∋ -c dx, and `heat` is e with dU_i/dt ∋ e v_ij·dx.
-pub trait PairForm<const D: usize>: Sync {
+pub trait PairLaw<const D: usize>: Sync {
     /// (c, e) for the pair; c must be symmetric in i, j bit for bit.
     fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64);
-}
-
-/// The notes' form, with the symmetrised kernel W_ij = ½[W(h_i) + W(h_j)]
-/// (formulations.md (F17)):
-///   m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij     formulations.md (F14), notes [13], [22], [38]
-///   dU_i/dt     =  Σ_j p_i V_i V_j (v_i - v_j)·∇_i W_ij  formulations.md (F11), notes [9], [20], [37]
-pub struct VolumeElementForm;
-
-impl<const D: usize> PairForm<D> for VolumeElementForm {
-    #[inline(always)]
-    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
-        let g = 0.5 * (gi + gj);
-        let vv = p.volume[i] * p.volume[j];
-        (
-            (p.pressure[i] + p.pressure[j]) * vv * g,
-            p.pressure[i] * vv * g,
-        )
-    }
-}
-
-/// Lagrangian standard SPH with grad-h terms (Springel & Hernquist 2002 eqs. 7, 8;
-/// Price 2012 eqs. 61, 66), written for U = m u (formulations.md (F18)-(F20)):
-///   m_i dv_i/dt = -Σ_j m_i m_j [f_i P_i/ρ_i² ∇_i W(h_i) + f_j P_j/ρ_j² ∇_i W(h_j)]
-///   dU_i/dt     =  Σ_j m_i m_j f_i P_i/ρ_i² v_ij·∇_i W(h_i)
-pub struct GradHForm;
-
-impl<const D: usize> PairForm<D> for GradHForm {
-    #[inline(always)]
-    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
-        let ai = p.grad_h[i] * p.pressure[i] / (p.density[i] * p.density[i]);
-        let aj = p.grad_h[j] * p.pressure[j] / (p.density[j] * p.density[j]);
-        let mm = p.mass[i] * p.mass[j];
-        (mm * (ai * gi + aj * gj), mm * ai * gi)
-    }
 }
 
 thread_local! {
@@ -98,17 +66,20 @@ thread_local! {
 /// neighbours with r < max(H_i, H_j) are collected (the branchy part), then
 /// the pair terms are summed over them without data-dependent branches.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn interact<const D: usize, F: PairForm<D>>(
+fn interact<const D: usize, L: PairLaw<D>>(
     i: usize,
-    p: &Particles<D>,
-    grid: &CellGrid<D>,
-    kernel: &Kernel,
-    form: &F,
-    visc: &Viscosity,
-    inv_support: &[f64],
+    pass: &ForcePass<'_, D>,
+    law: &L,
     neighbours: &mut Vec<(u32, f64)>,
 ) -> ForceResult<D> {
+    let ForcePass {
+        parts: p,
+        grid,
+        kernel,
+        viscosity: visc,
+        inv_support,
+        ..
+    } = *pass;
     let (xi, vi) = (p.position[i], p.velocity[i]);
     let (inv_i, mi) = (inv_support[i], p.mass[i]);
     neighbours.clear();
@@ -134,7 +105,7 @@ fn interact<const D: usize, F: PairForm<D>>(
         let rinv = 1.0 / r;
         let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
         let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
-        let (mut c, mut e) = form.pair(p, i, j, gi, gj);
+        let (mut c, mut e) = law.pair(p, i, j, gi, gj);
         let vij = sub(&vi, &p.velocity[j]);
         let vdotr = dot(&vij, &dx);
         let gbar = 0.5 * (gi + gj);
@@ -185,7 +156,7 @@ pub struct Outputs<const D: usize> {
     signal_velocity: *mut f64,
 }
 
-// SAFETY: every task writes the slots of its own particle only (see `compute`).
+// SAFETY: every task writes the slots of its own particle only (see `ForcePass::run`).
 unsafe impl<const D: usize> Sync for Outputs<D> {}
 unsafe impl<const D: usize> Send for Outputs<D> {}
 
@@ -214,70 +185,37 @@ impl<const D: usize> Outputs<D> {
     }
 }
 
-/// Computes accelerations, dU/dt and signal velocities of the owned particles
-/// `active` (distinct indices) into their arrays through `out`, which must
-/// come from [`Outputs::of`] on `p`; returns the pair interactions.
-/// `inv_support[j]` is 1/H_j for every entry, and the grid's per-cell
-/// supports must have been set from it.
-#[allow(clippy::too_many_arguments)]
-pub fn compute<const D: usize>(
-    p: &Particles<D>,
-    grid: &CellGrid<D>,
-    kernel: &Kernel,
-    form: ForceForm,
-    visc: &Viscosity,
-    inv_support: &[f64],
-    active: &[u32],
-    out: &Outputs<D>,
-) -> u64 {
-    match form {
-        ForceForm::VolumeElement => compute_with(
-            p,
-            grid,
-            kernel,
-            &VolumeElementForm,
-            visc,
-            inv_support,
-            active,
-            out,
-        ),
-        ForceForm::GradH => {
-            compute_with(p, grid, kernel, &GradHForm, visc, inv_support, active, out)
-        }
-    }
+/// One step's force pass: what it reads, and where it writes. A scheme runs
+/// it with its own pair law ([`crate::scheme::Scheme::forces`]).
+#[derive(Clone, Copy)]
+pub struct ForcePass<'a, const D: usize> {
+    /// the particles, owned and ghost (read only)
+    pub parts: &'a Particles<D>,
+    /// the cells, with their largest supports set from `inv_support`
+    pub grid: &'a CellGrid<D>,
+    pub kernel: &'a Kernel,
+    pub viscosity: &'a Viscosity,
+    /// 1/H_j for every entry
+    pub inv_support: &'a [f64],
+    /// the owned particles to compute (distinct indices)
+    pub active: &'a [u32],
+    /// their result arrays, from [`Outputs::of`] on `parts`
+    pub out: &'a Outputs<D>,
 }
 
-/// [`compute`] for one pair law.
-#[allow(clippy::too_many_arguments)]
-fn compute_with<const D: usize, F: PairForm<D>>(
-    p: &Particles<D>,
-    grid: &CellGrid<D>,
-    kernel: &Kernel,
-    form: &F,
-    visc: &Viscosity,
-    inv_support: &[f64],
-    active: &[u32],
-    out: &Outputs<D>,
-) -> u64 {
-    active
-        .par_iter()
-        .map(|&i| {
-            let r = NEIGHBOURS.with(|b| {
-                interact(
-                    i as usize,
-                    p,
-                    grid,
-                    kernel,
-                    form,
-                    visc,
-                    inv_support,
-                    &mut b.borrow_mut(),
-                )
-            });
-            // SAFETY: the indices in `active` are distinct owned particles, and
-            // the pass reads none of the fields written
-            unsafe { out.write(i as usize, &r) };
-            r.interactions as u64
-        })
-        .sum()
+impl<const D: usize> ForcePass<'_, D> {
+    /// Computes accelerations, dU/dt and signal velocities of the active
+    /// particles with pair law `law`; returns the pair interactions.
+    pub fn run<L: PairLaw<D>>(&self, law: &L) -> u64 {
+        self.active
+            .par_iter()
+            .map(|&i| {
+                let r = NEIGHBOURS.with(|b| interact(i as usize, self, law, &mut b.borrow_mut()));
+                // SAFETY: the indices in `active` are distinct owned particles, and
+                // the pass reads none of the fields written
+                unsafe { self.out.write(i as usize, &r) };
+                r.interactions as u64
+            })
+            .sum()
+    }
 }

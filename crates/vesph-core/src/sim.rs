@@ -555,12 +555,17 @@ impl<const D: usize> Simulation<D> {
             .extend(self.parts.h.iter().map(|h| 1.0 / (gamma_k * h)));
         self.grid.set_supports(&self.inv_support);
         let out = force::Outputs::of(&mut self.parts);
-        let (p, grid, kernel, inv) = (&self.parts, &self.grid, &self.kernel, &self.inv_support);
-        let (form, visc) = (self.scheme.force_form(), &self.config.viscosity);
-        let active = &self.active;
-        let interactions = self
-            .pool
-            .install(|| force::compute(p, grid, kernel, form, visc, inv, active, &out));
+        let pass = force::ForcePass {
+            parts: &self.parts,
+            grid: &self.grid,
+            kernel: &self.kernel,
+            viscosity: &self.config.viscosity,
+            inv_support: &self.inv_support,
+            active: &self.active,
+            out: &out,
+        };
+        let scheme = &self.scheme;
+        let interactions = self.pool.install(|| scheme.forces(&pass));
         let pa = &self.parts;
         let bad = self.active.iter().find(|&&i| {
             let i = i as usize;

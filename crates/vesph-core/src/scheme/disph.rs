@@ -4,8 +4,9 @@
 //!
 //! The constant (γ-1) of the weight cancels in V and is dropped.
 
-use super::{ForceForm, Scheme, VolumePass, VolumeReport};
+use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::error::Result;
+use crate::force::ForcePass;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Disph;
@@ -15,8 +16,8 @@ impl<const D: usize> Scheme<D> for Disph {
         "disph"
     }
 
-    fn force_form(&self) -> ForceForm {
-        ForceForm::VolumeElement
+    fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
+        pass.run(&VolumeElementLaw)
     }
 
     fn local_volumes(&self) -> bool {

@@ -21,20 +21,29 @@ pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
 use crate::cells::CellGrid;
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
+use crate::force::{ForcePass, PairLaw};
 use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::Kernel;
 use crate::particles::Particles;
 use crate::smoothing::{self, Reach, SmoothingReport, SmoothingSettings};
 
-/// Which pairwise force law a scheme uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ForceForm {
-    /// the notes' symmetric form (formulations.md (F11), (F14); notes [37], [38]):
-    /// m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij
-    VolumeElement,
-    /// the Lagrangian standard SPH form with grad-h terms (Springel & Hernquist 2002)
-    GradH,
+/// The notes' pair law, shared by disph, pa and volume, with the symmetrised
+/// kernel W_ij = ½[W(h_i) + W(h_j)] (formulations.md (F17)):
+///   m_i dv_i/dt = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij     formulations.md (F14), notes [13], [22], [38]
+///   dU_i/dt     =  Σ_j p_i V_i V_j (v_i - v_j)·∇_i W_ij  formulations.md (F11), notes [9], [20], [37]
+pub struct VolumeElementLaw;
+
+impl<const D: usize> PairLaw<D> for VolumeElementLaw {
+    #[inline(always)]
+    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
+        let g = 0.5 * (gi + gj);
+        let vv = p.volume[i] * p.volume[j];
+        (
+            (p.pressure[i] + p.pressure[j]) * vv * g,
+            p.pressure[i] * vv * g,
+        )
+    }
 }
 
 /// The scheme's report on one volume pass.
@@ -134,7 +143,9 @@ impl<const D: usize> VolumePass<'_, D> {
 pub trait Scheme<const D: usize>: Send + Sync {
     /// The run-time name (`scheme.name` in the parameter file).
     fn name(&self) -> &'static str;
-    fn force_form(&self) -> ForceForm;
+    /// The shared force pass with the scheme's pair law:
+    /// `pass.run(&VolumeElementLaw)` for the notes' form; returns the pair interactions.
+    fn forces(&self, pass: &ForcePass<'_, D>) -> u64;
     /// Whether a particle's volume depends only on its neighbours' current
     /// weights (an explicit y = Σ Z W), so that with individual time steps
     /// only the active particles need new volumes. Implicit schemes solve

@@ -19,9 +19,10 @@
 //! viscous heating, dZ/dt = Z α (dU/dt)_visc / U; it is evolved without
 //! re-synchronisation.
 
-use super::{ForceForm, Scheme, VolumePass, VolumeReport};
+use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
+use crate::force::ForcePass;
 use crate::particles::Particles;
 use crate::settings::Settings;
 
@@ -233,8 +234,8 @@ impl<const D: usize> Scheme<D> for PressurePower {
         "pa"
     }
 
-    fn force_form(&self) -> ForceForm {
-        ForceForm::VolumeElement
+    fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
+        pass.run(&VolumeElementLaw)
     }
 
     fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {

@@ -1,10 +1,12 @@
 //! Standard SPH: Z = m, so y = ρ and V = m/ρ (formulations.md §1, first row).
 //!
 //! Forces use the Lagrangian grad-h form (Springel & Hernquist 2002, eq. 7;
-//! Price 2012, eq. 61), selected by [`ForceForm::GradH`].
+//! Price 2012, eq. 61): the pair law [`GradHLaw`].
 
-use super::{ForceForm, Scheme, VolumePass, VolumeReport};
+use super::{Scheme, VolumePass, VolumeReport};
 use crate::error::Result;
+use crate::force::{ForcePass, PairLaw};
+use crate::particles::Particles;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Ssph;
@@ -14,8 +16,8 @@ impl<const D: usize> Scheme<D> for Ssph {
         "ssph"
     }
 
-    fn force_form(&self) -> ForceForm {
-        ForceForm::GradH
+    fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
+        pass.run(&GradHLaw)
     }
 
     fn local_volumes(&self) -> bool {
@@ -32,5 +34,21 @@ impl<const D: usize> Scheme<D> for Ssph {
             max_support: r.max_support,
             ..Default::default()
         })
+    }
+}
+
+/// Lagrangian standard SPH with grad-h terms (Springel & Hernquist 2002 eqs. 7, 8;
+/// Price 2012 eqs. 61, 66), written for U = m u (formulations.md (F18)-(F20)):
+///   m_i dv_i/dt = -Σ_j m_i m_j [f_i P_i/ρ_i² ∇_i W(h_i) + f_j P_j/ρ_j² ∇_i W(h_j)]
+///   dU_i/dt     =  Σ_j m_i m_j f_i P_i/ρ_i² v_ij·∇_i W(h_i)
+pub struct GradHLaw;
+
+impl<const D: usize> PairLaw<D> for GradHLaw {
+    #[inline(always)]
+    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
+        let ai = p.grad_h[i] * p.pressure[i] / (p.density[i] * p.density[i]);
+        let aj = p.grad_h[j] * p.pressure[j] / (p.density[j] * p.density[j]);
+        let mm = p.mass[i] * p.mass[j];
+        (mm * (ai * gi + aj * gj), mm * ai * gi)
     }
 }

@@ -26,9 +26,10 @@ use rayon::prelude::*;
 
 use self::colour::ColourCells;
 use self::matrix::{Shared, SparseRows};
-use super::{ForceForm, Scheme, VolumePass, VolumeReport};
+use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
+use crate::force::ForcePass;
 use crate::particles::Particles;
 use crate::settings::Settings;
 
@@ -258,8 +259,8 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         "volume"
     }
 
-    fn force_form(&self) -> ForceForm {
-        ForceForm::VolumeElement
+    fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
+        pass.run(&VolumeElementLaw)
     }
 
     fn ghost_depth(&self) -> [f64; D] {
