@@ -15,7 +15,9 @@ use crate::geometry::Vector;
 /// `anchor[k] + [c, c + 1) size`, for any integer c.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CellFrame<const D: usize> {
+    /// the lower corner of cell 0
     pub anchor: Vector<D>,
+    /// the cells' edge length, the same along every axis
     pub size: f64,
 }
 
@@ -357,6 +359,7 @@ impl<const D: usize> CellGrid<D> {
         self.offsets.len() - 1
     }
 
+    /// True when the grid has no cells.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

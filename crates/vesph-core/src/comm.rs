@@ -7,7 +7,9 @@
 
 /// The operations a pass may ask of the other ranks.
 pub trait Comm: Send + Sync {
+    /// This process's rank, in `0..size()`.
     fn rank(&self) -> usize;
+    /// The number of ranks (1 for [`Serial`]).
     fn size(&self) -> usize;
     /// Element-wise sum over all ranks, in place.
     fn sum(&self, x: &mut [f64]);
@@ -23,22 +25,26 @@ pub trait Comm: Send + Sync {
     /// The minimum of an integer over all ranks (timeline ticks exceed f64's 2^53).
     fn min_u64(&self, x: u64) -> u64;
 
+    /// True when there is more than one rank.
     fn is_parallel(&self) -> bool {
         self.size() > 1
     }
 
+    /// The sum of one number over all ranks.
     fn sum_f64(&self, x: f64) -> f64 {
         let mut v = [x];
         self.sum(&mut v);
         v[0]
     }
 
+    /// The minimum of one number over all ranks.
     fn min_f64(&self, x: f64) -> f64 {
         let mut v = [x];
         self.min(&mut v);
         v[0]
     }
 
+    /// The maximum of one number over all ranks.
     fn max_f64(&self, x: f64) -> f64 {
         let mut v = [x];
         self.max(&mut v);

@@ -15,12 +15,14 @@ pub trait EquationOfState: Send + Sync {
     fn is_ideal(&self) -> bool;
     /// The adiabatic index γ.
     fn gamma(&self) -> f64;
+    /// A short name for messages ("ideal-gas", "stiffened-gas").
     fn name(&self) -> &'static str;
 }
 
 /// The ideal gas p = (γ - 1) ρ u.
 #[derive(Clone, Copy, Debug)]
 pub struct IdealGas {
+    /// adiabatic index γ (> 1)
     pub gamma: f64,
 }
 
@@ -52,7 +54,9 @@ impl EquationOfState for IdealGas {
 /// model of liquids; p∞ = 0 is the ideal gas.
 #[derive(Clone, Copy, Debug)]
 pub struct StiffenedGas {
+    /// adiabatic index γ (> 1)
     pub gamma: f64,
+    /// stiffening pressure p∞ (≥ 0)
     pub p_inf: f64,
 }
 
@@ -85,11 +89,17 @@ impl EquationOfState for StiffenedGas {
 /// The run-time choice of equation of state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EosChoice {
+    /// the ideal gas ([`IdealGas`])
     Ideal,
-    Stiffened { p_inf: f64 },
+    /// the stiffened gas ([`StiffenedGas`])
+    Stiffened {
+        /// stiffening pressure p∞ (≥ 0)
+        p_inf: f64,
+    },
 }
 
 impl EosChoice {
+    /// The equation of state with adiabatic index `gamma`.
     pub fn build(&self, gamma: f64) -> Box<dyn EquationOfState> {
         match *self {
             EosChoice::Ideal => Box::new(IdealGas { gamma }),

@@ -2,6 +2,8 @@
 
 use std::fmt;
 
+/// What kind of failure an [`Error`] is (the Python binding raises the
+/// matching `vesph.errors` exception).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ErrorKind {
     /// the initial conditions or settings are unusable
@@ -13,32 +15,41 @@ pub enum ErrorKind {
     /// an earlier step failed part-way, so the simulation refuses to go on
     Unusable,
     /// internal: a support radius outgrew the ghost layer, which must be rebuilt
-    /// to cover at least `wanted` (the largest support any particle asked for)
-    GhostsTooNarrow { wanted: f64 },
+    /// to cover at least `wanted`
+    GhostsTooNarrow {
+        /// the largest support radius any particle asked for
+        wanted: f64,
+    },
     /// internal: a scheme's cells reach past the other ranks' copies
     /// ([`crate::scheme::Scheme::ghost_depth`]); the ghost layer must be rebuilt deeper
     GhostsTooShallow,
 }
 
+/// An engine failure: its kind and a message that says what is wrong.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Error {
+    /// what kind of failure
     pub kind: ErrorKind,
+    /// what is wrong, for a person to read (with any [`Error::context`] prefixes)
     pub message: String,
 }
 
 impl Error {
+    /// Unusable initial conditions or settings ([`ErrorKind::InvalidInput`]).
     pub fn invalid(message: impl Into<String>) -> Self {
         Error {
             kind: ErrorKind::InvalidInput,
             message: message.into(),
         }
     }
+    /// An iterative solver that missed its tolerance ([`ErrorKind::SolverFailed`]).
     pub fn solver(message: impl Into<String>) -> Self {
         Error {
             kind: ErrorKind::SolverFailed,
             message: message.into(),
         }
     }
+    /// A state gone non-finite or non-positive during the run ([`ErrorKind::NonPhysical`]).
     pub fn nonphysical(message: impl Into<String>) -> Self {
         Error {
             kind: ErrorKind::NonPhysical,
@@ -83,4 +94,5 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// The engine's result: `T` or an [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;

@@ -22,6 +22,7 @@ use crate::viscosity::Viscosity;
 /// What the pass produced for one owned particle.
 #[derive(Clone, Copy, Debug)]
 pub struct ForceResult<const D: usize> {
+    /// dv/dt from pressure and viscosity
     pub acceleration: Vector<D>,
     /// dU/dt
     pub heating: f64,
@@ -29,6 +30,7 @@ pub struct ForceResult<const D: usize> {
     pub viscous_heating: f64,
     /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the symmetrised kernel
     pub div_v_volume: f64,
+    /// max(2 c_i, max_j v_sig_ij): the largest signal velocity, for the time step
     pub signal_velocity: f64,
     /// neighbours that interacted
     pub interactions: u32,
@@ -193,7 +195,9 @@ pub struct ForcePass<'a, const D: usize> {
     pub parts: &'a Particles<D>,
     /// the cells, with their largest supports set from `inv_support`
     pub grid: &'a CellGrid<D>,
+    /// the smoothing kernel
     pub kernel: &'a Kernel,
+    /// the artificial viscosity
     pub viscosity: &'a Viscosity,
     /// 1/H_j for every entry
     pub inv_support: &'a [f64],

@@ -6,6 +6,7 @@
 /// A point or vector in `D` dimensions.
 pub type Vector<const D: usize> = [f64; D];
 
+/// The difference `a - b`.
 #[inline(always)]
 pub fn sub<const D: usize>(a: &Vector<D>, b: &Vector<D>) -> Vector<D> {
     let mut out = [0.0; D];
@@ -15,6 +16,7 @@ pub fn sub<const D: usize>(a: &Vector<D>, b: &Vector<D>) -> Vector<D> {
     out
 }
 
+/// The scalar product `a · b`.
 #[inline(always)]
 pub fn dot<const D: usize>(a: &Vector<D>, b: &Vector<D>) -> f64 {
     let mut s = 0.0;
@@ -41,12 +43,16 @@ pub fn cross<const D: usize>(a: &Vector<D>, b: &Vector<D>) -> [f64; 3] {
 /// An axis-aligned box `[lo, hi)`, periodic or open along each axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimBox<const D: usize> {
+    /// the lower corner (inside the box)
     pub lo: Vector<D>,
+    /// the upper corner (excluded: the box is `[lo, hi)`)
     pub hi: Vector<D>,
+    /// per axis: periodic (wrapped by [`SimBox::wrap`]) or open
     pub periodic: [bool; D],
 }
 
 impl<const D: usize> SimBox<D> {
+    /// The box `[lo, hi)` with the given periodic axes.
     pub fn new(lo: Vector<D>, hi: Vector<D>, periodic: [bool; D]) -> Self {
         SimBox { lo, hi, periodic }
     }

@@ -28,16 +28,22 @@ use std::f64::consts::PI;
 /// Which kernel function.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelKind {
+    /// the cubic M4 B-spline, `(1-q)³ - 4(½-q)³₊` ("cubic")
     CubicSpline,
+    /// the quintic M6 B-spline, `(1-q)⁵ - 6(⅔-q)⁵₊ + 15(⅓-q)⁵₊` ("quintic")
     QuinticSpline,
+    /// the Wendland (1995) C² function ("wendland-c2")
     WendlandC2,
+    /// the Wendland (1995) C⁴ function ("wendland-c4")
     WendlandC4,
+    /// the Wendland (1995) C⁶ function ("wendland-c6")
     WendlandC6,
 }
 
 use KernelKind::*;
 
 impl KernelKind {
+    /// Every kernel, in the order error messages list their names.
     pub const ALL: [KernelKind; 5] = [
         CubicSpline,
         QuinticSpline,
@@ -187,10 +193,12 @@ impl Kernel {
         }
     }
 
+    /// Which kernel function this is.
     pub fn kind(&self) -> KernelKind {
         self.kind
     }
 
+    /// The dimension D it is normalised for.
     pub fn dim(&self) -> usize {
         self.dim
     }

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! vesph-core: the engine of vesph, an SPH code for the volume-element family
 //! of formulations (standard SPH, DISPH, pressure-power and volume schemes).
 //!

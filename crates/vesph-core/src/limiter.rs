@@ -28,6 +28,7 @@ thread_local! {
 
 /// The neighbour structure the limiter walks (that of the last force pass).
 pub struct Neighbourhood<'a, const D: usize> {
+    /// the cells of every entry, owned and ghost
     pub grid: &'a CellGrid<D>,
     /// positions of every entry, owned and ghost
     pub position: &'a [Vector<D>],

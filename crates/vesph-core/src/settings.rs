@@ -12,18 +12,26 @@ use crate::error::{Error, Result};
 /// A setting's value.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value {
+    /// a number
     Float(f64),
+    /// a non-negative integer
     Int(u64),
+    /// true or false
     Bool(bool),
+    /// a word
     Text(String),
 }
 
 /// A default in a table (a [`Value`] that can be written in a `const`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Default {
+    /// a number
     Float(f64),
+    /// a non-negative integer
     Int(u64),
+    /// true or false
     Bool(bool),
+    /// a word
     Text(&'static str),
 }
 
@@ -46,9 +54,13 @@ pub enum Rule {
     Any,
     /// `lo < v` (`lo <= v` when `lo_closed`) and `v < hi` (`v <= hi` when `hi_closed`)
     Range {
+        /// lower bound
         lo: f64,
+        /// whether `lo` itself is accepted
         lo_closed: bool,
+        /// upper bound (`f64::INFINITY` for none)
         hi: f64,
+        /// whether `hi` itself is accepted
         hi_closed: bool,
     },
     /// one of these words
@@ -81,8 +93,11 @@ impl Rule {
 pub struct Key {
     /// `section.key` for the engine's settings, `key` (under `scheme.`) for a scheme's
     pub name: &'static str,
+    /// the value when the parameter file does not set it; its type is the setting's type
     pub default: Default,
+    /// the meaning, as the parameter reference prints it
     pub doc: &'static str,
+    /// which values of the type are accepted
     pub rule: Rule,
     /// float settings: whether ±inf is accepted (NaN never is)
     pub allow_inf: bool,
@@ -185,6 +200,7 @@ impl Key {
 }
 
 impl Value {
+    /// A number (an integer converted); NaN for a flag or a word.
     pub fn as_f64(&self) -> f64 {
         match self {
             Value::Float(x) => *x,
@@ -192,6 +208,7 @@ impl Value {
             _ => f64::NAN,
         }
     }
+    /// An integer (a number truncated); 0 for a flag or a word.
     pub fn as_u64(&self) -> u64 {
         match self {
             Value::Int(x) => *x,
@@ -199,9 +216,11 @@ impl Value {
             _ => 0,
         }
     }
+    /// True only for `Bool(true)`.
     pub fn as_bool(&self) -> bool {
         matches!(self, Value::Bool(true))
     }
+    /// A word; empty for any other value.
     pub fn as_text(&self) -> &str {
         match self {
             Value::Text(t) => t,

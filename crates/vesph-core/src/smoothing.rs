@@ -29,6 +29,7 @@ pub struct SmoothingSettings {
     pub eta: f64,
     /// relative tolerance on h
     pub tolerance: f64,
+    /// iterations allowed before the solve fails ([`crate::ErrorKind::SolverFailed`])
     pub max_iterations: usize,
     /// keep every h as it is and only evaluate y (no iteration)
     pub fixed_h: bool,
@@ -37,19 +38,28 @@ pub struct SmoothingSettings {
 /// What one owned particle's solve produced.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SmoothResult {
+    /// the smoothing length h_i = η (Z_i / y_i)^(1/D)
     pub h: f64,
+    /// y_i = Σ_j Z_j W(r_ij, h_i)
     pub smoothed: f64,
+    /// the grad-h term f_i = [1 + h_i/(D y_i) ∂y_i/∂h_i]^(-1)
     pub grad_h: f64,
+    /// (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij (formulations.md (F6)), for the Balsara switch
     pub balsara_div_v: f64,
+    /// |curl v|_i = |Σ_j Z_j v_ij × ∇_i W_ij| / y_i, for the Balsara switch
     pub curl_v: f64,
+    /// entries within the support H_i = γ_K h_i, the particle itself included
     pub neighbours: u32,
+    /// iterations the solve took, the converging one included (1 when the first h met the tolerance)
     pub iterations: u32,
 }
 
 /// Totals over one smoothing pass.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SmoothingReport {
+    /// the most iterations any particle took
     pub max_iterations: u32,
+    /// the largest support radius H_i = γ_K h_i solved
     pub max_support: f64,
 }
 

@@ -12,10 +12,13 @@ use crate::settings::{Default, Key, Rule, Settings, Value};
 /// A physical quantity a weight is made of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quantity {
+    /// the mass m
     Mass,
     /// U = m u
     ThermalEnergy,
+    /// the pressure p
     Pressure,
+    /// the volume V
     Volume,
 }
 
@@ -34,7 +37,9 @@ impl Quantity {
 /// The power of a quantity in a weight: a number, or a setting's value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Power {
+    /// this number
     Fixed(f64),
+    /// the value of the scheme's own setting of this name (`scheme.NAME`)
     Setting(&'static str),
 }
 

@@ -8,6 +8,8 @@ use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::error::Result;
 use crate::force::ForcePass;
 
+/// Energy-weighted DISPH (`disph`): Z = U, volumes V = U/q, and the notes'
+/// pair law [`super::VolumeElementLaw`] (formulations.md (F14), (F11)).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Disph;
 

@@ -63,12 +63,19 @@ pub struct VolumeReport {
 /// and smooth the current weights (ghosts are refreshed before each smoothing,
 /// so a scheme never needs to know where its neighbours come from).
 pub struct VolumePass<'a, const D: usize> {
+    /// the particles, owned and ghost
     pub parts: &'a mut Particles<D>,
+    /// the ghost layer, which refreshes the ghosts' values and gives the [`crate::comm::Comm`]
     pub ghosts: &'a GhostLayer<D>,
+    /// the cells of every entry, owned and ghost, for the neighbour search
     pub grid: &'a CellGrid<D>,
+    /// the simulation box
     pub sim_box: &'a SimBox<D>,
+    /// the smoothing kernel
     pub kernel: &'a Kernel,
+    /// the equation of state
     pub eos: &'a dyn EquationOfState,
+    /// the smoothing-length solve's settings
     pub settings: &'a SmoothingSettings,
     /// the largest support radius the ghost layer covers
     pub reach: Reach,
@@ -179,9 +186,13 @@ pub trait Scheme<const D: usize>: Send + Sync {
 /// The run-time scheme choice with its own settings.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SchemeChoice {
+    /// standard SPH, Z = m (`ssph`)
     Ssph,
+    /// energy-weighted DISPH, Z = U (`disph`)
     Disph,
+    /// pressure-power SPH, y = p^α (`pa`, formulations.md §3)
     PressurePower(PaSettings),
+    /// the volume scheme, Σ_j V_j W_ij = 1 (`volume`, formulations.md §4)
     Volume(VolumeSettings),
 }
 

@@ -29,8 +29,14 @@ use crate::settings::Settings;
 /// How Z is obtained each step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ZUpdate {
+    /// solve Z by the fixed-point iteration every step ((F27), (F28); `iterate`)
     Iterate,
-    Evolve { resync_every: u64 },
+    /// evolve Z by dZ/dt ((F35)) and re-solve it by the iteration every
+    /// `resync_every` steps (`evolve`)
+    Evolve {
+        /// steps between re-solves by the iteration
+        resync_every: u64,
+    },
 }
 
 /// The fixed-point iteration's update of y.
@@ -45,13 +51,17 @@ pub enum Relaxation {
 /// Settings of `pa` (`scheme.*` in the parameter file).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PaSettings {
+    /// the exponent α of y = p^α, in (0, 1]
     pub alpha: f64,
+    /// how Z is obtained each step
     pub z_update: ZUpdate,
     /// stop iterating when max_i |Σ_j Z_j W_ij / y_i - 1| is below this; the
     /// smoothing-length tolerance sets a noise floor near it (1e-6 stalls at
     /// ~1e-7), so keep this no smaller than `hydro.h_tolerance`
     pub tolerance: f64,
+    /// iterations allowed per step; more is an error naming the residual
     pub max_iterations: u32,
+    /// the iteration's update of y
     pub relaxation: Relaxation,
 }
 
@@ -87,6 +97,8 @@ enum Mode {
     Evolve,
 }
 
+/// Pressure-power SPH (`pa`), y = p^α (formulations.md §3): its settings and
+/// the iteration's state between steps.
 pub struct PressurePower {
     s: PaSettings,
     started: bool,
@@ -98,6 +110,7 @@ pub struct PressurePower {
 }
 
 impl PressurePower {
+    /// The scheme with settings `s`, before its first step.
     pub fn new(s: PaSettings) -> Self {
         PressurePower {
             s,

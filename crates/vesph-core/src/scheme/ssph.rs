@@ -8,6 +8,8 @@ use crate::error::Result;
 use crate::force::{ForcePass, PairLaw};
 use crate::particles::Particles;
 
+/// Standard SPH (`ssph`): Z = m, volumes V = m/ρ, and the grad-h pair law
+/// `GradHLaw` (formulations.md (F18)-(F20)).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Ssph;
 

@@ -37,7 +37,10 @@ use crate::settings::Settings;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum VolumeSolver {
     /// successive over-relaxation with factor ω in (0, 2)
-    Sor { omega: f64 },
+    Sor {
+        /// the relaxation factor ω
+        omega: f64,
+    },
     /// conjugate gradients
     Cg,
 }
@@ -45,6 +48,7 @@ pub enum VolumeSolver {
 /// Settings of `volume` (`scheme.*` in the parameter file).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VolumeSettings {
+    /// the linear solver for A V = 1 (formulations.md (F37))
     pub solver: VolumeSolver,
     /// sweeps (or CG iterations) every step
     pub sweeps: u32,
@@ -85,6 +89,8 @@ impl VolumeSettings {
     }
 }
 
+/// The volume scheme (`volume`), A V = 1 (formulations.md §4): its settings
+/// and the solver's work arrays, kept between steps.
 pub struct VolumeScheme {
     s: VolumeSettings,
     started: bool,
@@ -101,6 +107,7 @@ pub struct VolumeScheme {
 }
 
 impl VolumeScheme {
+    /// The scheme with settings `s`, before its first step.
     pub fn new(s: VolumeSettings) -> Self {
         VolumeScheme {
             s,
