@@ -136,3 +136,35 @@ def test_a_checkpoint_with_the_old_field_names_resumes_as_the_new_one(tmp_path):
         assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
     new_engine.step(), old_engine.step()
     assert np.array_equal(new_engine.state()["position"], old_engine.state()["position"])
+
+
+def test_a_checkpoint_array_of_the_wrong_length_is_refused_naming_it_and_both_lengths():
+    """Every particle array of a checkpoint is checked against the others; a refused
+    load leaves the engine as it was."""
+    from vesph import _engine
+    from vesph.errors import InputError
+
+    n = 64
+    x = -1.0 + (np.arange(n) + 0.5) * 2.0 / n
+    engine = _engine.Engine(1, x[:, None], np.zeros((n, 1)), np.full(n, 2.0 / n), np.where(x < 0, 2.5, 2.0),
+                            [-1.0], [1.0], [True], scheme="pa")
+    engine.step()
+    good = dict(engine.state())
+    arrays = [k for k, v in good.items() if isinstance(v, np.ndarray)]
+    assert len(arrays) >= 28
+    wrong = []
+    for k in arrays:
+        st = dict(good, **{k: good[k][:-1]})
+        try:
+            engine.load_state(st)
+        except InputError as e:
+            if not (k in str(e) and str(n) in str(e) and str(n - 1) in str(e)):
+                wrong.append(f"{k}: {e}")
+        else:
+            wrong.append(f"{k}: accepted")
+        now = engine.state()
+        if not all(np.array_equal(now[a], good[a]) for a in arrays):
+            wrong.append(f"{k}: the refused load changed the engine")
+            engine.load_state(good)
+    assert not wrong, "\n".join(wrong)
+    engine.step()

@@ -108,8 +108,8 @@ impl<const D: usize> GhostLayer<D> {
     /// owned particles within `margin` of a periodic face, and copies of the
     /// owned particles (or their images) within `margin + depth[k]` along
     /// each axis k of another rank's particles' bounding box. In three
-    /// parts: [`Self::lay_periodic_images`], [`Self::choose_sends`] (the rank
-    /// boxes) and [`Self::receive`].
+    /// parts: `lay_periodic_images`, `choose_sends` (the rank
+    /// boxes) and `receive`.
     pub fn build(
         &mut self,
         parts: &mut Particles<D>,

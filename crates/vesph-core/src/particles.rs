@@ -5,75 +5,370 @@
 //! copies received from other MPI ranks), laid down by [`crate::ghosts`].
 //! Ghost entries are refreshed copies: a pass reads them like any other
 //! neighbour, and never writes them.
+//!
+//! # The field list
+//!
+//! Every particle field is declared once, in the `particle_fields!`
+//! invocation below, with its kind: *copied* (owned particles and ghosts:
+//! what a neighbour pass reads, copied into each ghost from its source) or
+//! *owned* (the owned particles only: the integrator's state), its type
+//! ([`FieldType`]), and whether it is in checkpoints. That list generates the
+//! [`Particles`] struct, the per-kind iteration behind ghosts, permutation
+//! and MPI packing, the table [`Particles::FIELDS`], and the by-name access
+//! ([`Particles::field`], [`Particles::from_columns`]) through which the
+//! Python binding writes and reads checkpoints. A new field is one line there.
 
+use crate::error::{Error, Result};
 use crate::geometry::Vector;
 
-/// The particle arrays. Energies are extensive: `thermal_energy[i] = U_i = m_i u_i`.
-#[derive(Clone, Debug, Default)]
-pub struct Particles<const D: usize> {
-    /// number of owned (non-ghost) particles
-    pub n_owned: usize,
-    pub id: Vec<u64>,
-    pub position: Vec<Vector<D>>,
-    /// velocity used by the force passes (the predicted full-step value)
-    pub velocity: Vec<Vector<D>>,
-    pub mass: Vec<f64>,
-    /// the extensive thermal energy U = m u (the specific u is U / m), as
-    /// used by the force passes
-    pub thermal_energy: Vec<f64>,
-    /// smoothing length h (support radius H = gamma_K h)
-    pub h: Vec<f64>,
-    /// the scheme's weight Z (notes [1], [14])
-    pub weight: Vec<f64>,
-    /// the smoothed weight y = sum_j Z_j W_ij (notes [2], [14])
-    pub smoothed: Vec<f64>,
-    /// volume element V = Z / y
-    pub volume: Vec<f64>,
-    /// mass density m / V
-    pub density: Vec<f64>,
-    pub pressure: Vec<f64>,
-    pub sound_speed: Vec<f64>,
-    /// grad-h correction f_i = [1 + h/(D y) dy/dh]^-1 (Springel & Hernquist 2002)
-    pub grad_h: Vec<f64>,
-    /// (div v)_i estimated with the weights Z by the smoothing pass (notes
-    /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]
-    pub balsara_div_v: Vec<f64>,
-    /// |curl v|_i estimated with the weights Z, for the Balsara switch
-    pub curl_v: Vec<f64>,
-    /// Balsara (1995) switch in [0, 1]
-    pub balsara: Vec<f64>,
-    /// neighbour count inside the particle's own support
-    pub neighbours: Vec<u32>,
+/// Which entries hold a field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FieldScope {
+    /// owned particles and ghosts: ghosts copy it from their source
+    /// (`position` shifted by the periodic image)
+    Copied,
+    /// owned particles only
+    Owned,
+}
 
-    // owned particles only: the integrator's state
-    pub acceleration: Vec<Vector<D>>,
-    /// dU/dt
-    pub heating: Vec<f64>,
-    /// maximum signal velocity over neighbours (for the CFL condition)
-    pub signal_velocity: Vec<f64>,
-    /// velocity after the first half kick
-    pub velocity_half: Vec<Vector<D>>,
-    /// thermal energy U after the first half kick
-    pub thermal_energy_half: Vec<f64>,
-    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the volumes V from the force
-    /// pass (notes [6], [18]): drives dV/dt, dZ/dt and the drift of V and h
-    /// with individual steps; compare [`Self::balsara_div_v`]
-    pub div_v_volume: Vec<f64>,
-    /// the part of dU/dt due to artificial viscosity
-    pub viscous_heating: Vec<f64>,
-    /// a scheme's own evolved variable (Z for `pa` evolve, V for `volume`), kicked
-    /// by the integrator like U without knowing what it is
-    pub evolved: Vec<f64>,
-    pub evolved_half: Vec<f64>,
-    /// d(evolved)/dt, set by the scheme after the force pass
-    pub evolved_rate: Vec<f64>,
+/// The type of a field's values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FieldType {
+    /// `f64`
+    Scalar,
+    /// `[f64; D]`
+    Vector,
+    /// `u64` (particle IDs, ticks of the timeline)
+    Id,
+    /// `u32` (counts)
+    Count,
+}
 
-    // individual time steps (see `crate::timeline`)
-    /// the step each particle may take next, from its CFL condition and the limiter (seconds)
-    pub step_length: Vec<f64>,
-    /// start and end of the particle's current step on the integer timeline of the cycle
-    pub step_begin: Vec<u64>,
-    pub step_end: Vec<u64>,
+/// One row of the field table ([`Particles::FIELDS`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FieldInfo {
+    /// the field's name, which is also its checkpoint name
+    pub name: &'static str,
+    /// which entries hold it
+    pub scope: FieldScope,
+    /// the type of its values
+    pub kind: FieldType,
+    /// whether checkpoints hold it; a field that is not (a transient one) is
+    /// rebuilt before it is read, and starts at its initial value on restore
+    pub checkpointed: bool,
+    /// the name a checkpoint written before the field was renamed uses
+    pub legacy_name: Option<&'static str>,
+}
+
+/// A field's values, borrowed (every entry, ghosts included for copied fields).
+#[derive(Clone, Copy, Debug)]
+pub enum FieldRef<'a, const D: usize> {
+    /// a [`FieldType::Scalar`] field
+    Scalar(&'a [f64]),
+    /// a [`FieldType::Vector`] field
+    Vector(&'a [Vector<D>]),
+    /// a [`FieldType::Id`] field
+    Id(&'a [u64]),
+    /// a [`FieldType::Count`] field
+    Count(&'a [u32]),
+}
+
+impl<const D: usize> FieldRef<'_, D> {
+    /// The first `n` values, copied into a column.
+    pub fn to_column(&self, n: usize) -> Column<D> {
+        match self {
+            FieldRef::Scalar(v) => Column::Scalar(v[..n].to_vec()),
+            FieldRef::Vector(v) => Column::Vector(v[..n].to_vec()),
+            FieldRef::Id(v) => Column::Id(v[..n].to_vec()),
+            FieldRef::Count(v) => Column::Count(v[..n].to_vec()),
+        }
+    }
+}
+
+/// A field's values, owned: one column of a checkpoint.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Column<const D: usize> {
+    /// a [`FieldType::Scalar`] field
+    Scalar(Vec<f64>),
+    /// a [`FieldType::Vector`] field
+    Vector(Vec<Vector<D>>),
+    /// a [`FieldType::Id`] field
+    Id(Vec<u64>),
+    /// a [`FieldType::Count`] field
+    Count(Vec<u32>),
+}
+
+impl<const D: usize> Column<D> {
+    /// The number of entries.
+    pub fn len(&self) -> usize {
+        match self {
+            Column::Scalar(v) => v.len(),
+            Column::Vector(v) => v.len(),
+            Column::Id(v) => v.len(),
+            Column::Count(v) => v.len(),
+        }
+    }
+
+    /// Whether the column has no entries.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The storage of a field of some type: its [`FieldType`], and how it is
+/// viewed and replaced whole.
+pub trait FieldStorage<const D: usize>: Sized {
+    /// the type of the values
+    const TYPE: FieldType;
+    /// The values, borrowed.
+    fn view(&self) -> FieldRef<'_, D>;
+    /// The values of `column`, or the column back when it holds another type.
+    fn take(column: Column<D>) -> std::result::Result<Self, Column<D>>;
+}
+
+/// Implements [`FieldStorage`] for `Vec<$t>` as the variant `$kind`.
+macro_rules! field_storage {
+    ($t:ty, $kind:ident) => {
+        impl<const D: usize> FieldStorage<D> for Vec<$t> {
+            const TYPE: FieldType = FieldType::$kind;
+            fn view(&self) -> FieldRef<'_, D> {
+                FieldRef::$kind(self)
+            }
+            fn take(column: Column<D>) -> std::result::Result<Self, Column<D>> {
+                match column {
+                    Column::$kind(v) => Ok(v),
+                    other => Err(other),
+                }
+            }
+        }
+    };
+}
+field_storage!(f64, Scalar);
+field_storage!(Vector<D>, Vector);
+field_storage!(u64, Id);
+field_storage!(u32, Count);
+
+/// The legacy checkpoint name among a field's options.
+macro_rules! legacy_name {
+    () => {
+        None
+    };
+    (transient) => {
+        None
+    };
+    (was $old:literal) => {
+        Some($old)
+    };
+}
+
+/// Whether a field's options leave it in checkpoints.
+macro_rules! checkpointed {
+    (transient) => {
+        false
+    };
+    ($($other:tt)*) => {
+        true
+    };
+}
+
+/// Generates, from one list of fields (see the module notes), the
+/// [`Particles`] struct, `with_len`, the table [`Particles::FIELDS`], the
+/// by-name access, and the macros `for_each_copied_field!` and
+/// `for_each_owned_field!` (every copied field but the shifted `position`,
+/// and every owned field). Each field is `name: type = initial value`,
+/// optionally followed by `, [was "old checkpoint name"]` or `, [transient]`
+/// (not in checkpoints). `$d` is a `$`, for the generated macros.
+macro_rules! particle_fields {
+    (
+        $d:tt
+        shifted { $( $(#[$sm:meta])* $sf:ident : $st:ty = $si:expr $(, [$($so:tt)*])? ; )* }
+        copied { $( $(#[$cm:meta])* $cf:ident : $ct:ty = $ci:expr $(, [$($co:tt)*])? ; )* }
+        owned { $( $(#[$om:meta])* $of:ident : $ot:ty = $oi:expr $(, [$($oo:tt)*])? ; )* }
+    ) => {
+        /// The particle arrays. Energies are extensive: `thermal_energy[i] = U_i = m_i u_i`.
+        #[derive(Clone, Debug, Default)]
+        pub struct Particles<const D: usize> {
+            /// number of owned (non-ghost) particles
+            pub n_owned: usize,
+            $( $(#[$sm])* pub $sf: Vec<$st>, )*
+            $( $(#[$cm])* pub $cf: Vec<$ct>, )*
+            $( $(#[$om])* pub $of: Vec<$ot>, )*
+        }
+
+        impl<const D: usize> Particles<D> {
+            /// Every field: name (the checkpoint name), scope, type, whether
+            /// checkpoints hold it, and its older checkpoint name.
+            pub const FIELDS: &'static [FieldInfo] = &[
+                $( FieldInfo {
+                    name: stringify!($sf),
+                    scope: FieldScope::Copied,
+                    kind: <Vec<$st> as FieldStorage<D>>::TYPE,
+                    checkpointed: checkpointed!($($($so)*)?),
+                    legacy_name: legacy_name!($($($so)*)?),
+                }, )*
+                $( FieldInfo {
+                    name: stringify!($cf),
+                    scope: FieldScope::Copied,
+                    kind: <Vec<$ct> as FieldStorage<D>>::TYPE,
+                    checkpointed: checkpointed!($($($co)*)?),
+                    legacy_name: legacy_name!($($($co)*)?),
+                }, )*
+                $( FieldInfo {
+                    name: stringify!($of),
+                    scope: FieldScope::Owned,
+                    kind: <Vec<$ot> as FieldStorage<D>>::TYPE,
+                    checkpointed: checkpointed!($($($oo)*)?),
+                    legacy_name: legacy_name!($($($oo)*)?),
+                }, )*
+            ];
+
+            /// `n` owned particles, every field at its initial value.
+            pub fn with_len(n: usize) -> Self {
+                Particles {
+                    n_owned: n,
+                    $( $sf: vec![$si; n], )*
+                    $( $cf: vec![$ci; n], )*
+                    $( $of: vec![$oi; n], )*
+                }
+            }
+
+            /// The field called `name` (see [`Self::FIELDS`]), every entry.
+            pub fn field(&self, name: &str) -> Option<FieldRef<'_, D>> {
+                match name {
+                    $( stringify!($sf) => Some(self.$sf.view()), )*
+                    $( stringify!($cf) => Some(self.$cf.view()), )*
+                    $( stringify!($of) => Some(self.$of.view()), )*
+                    _ => None,
+                }
+            }
+
+            /// Replaces the field called `name` by `column`; gives the column
+            /// back when there is no such field or it holds another type.
+            fn replace_field(
+                &mut self,
+                name: &str,
+                column: Column<D>,
+            ) -> std::result::Result<(), Column<D>> {
+                match name {
+                    $( stringify!($sf) => replace(&mut self.$sf, column), )*
+                    $( stringify!($cf) => replace(&mut self.$cf, column), )*
+                    $( stringify!($of) => replace(&mut self.$of, column), )*
+                    _ => Err(column),
+                }
+            }
+        }
+
+        /// Runs `$body` with `$v` bound to each field that ghosts copy from
+        /// their source, except `position` (which ghosts shift).
+        macro_rules! for_each_copied_field {
+            ($d p:expr, $d v:ident => $d body:expr) => {{
+                $( {
+                    let $d v = &mut $d p.$cf;
+                    $d body;
+                } )*
+            }};
+        }
+
+        /// Runs `$body` with `$v` bound to each field that only owned particles have.
+        macro_rules! for_each_owned_field {
+            ($d p:expr, $d v:ident => $d body:expr) => {{
+                $( {
+                    let $d v = &mut $d p.$of;
+                    $d body;
+                } )*
+            }};
+        }
+    };
+}
+
+/// Replaces `field` by `column` if it holds the field's type.
+fn replace<const D: usize, S: FieldStorage<D>>(
+    field: &mut S,
+    column: Column<D>,
+) -> std::result::Result<(), Column<D>> {
+    *field = S::take(column)?;
+    Ok(())
+}
+
+particle_fields! {
+    $
+    shifted {
+        /// position (a ghost holds its source's, shifted by the periodic image)
+        position: Vector<D> = [0.0; D];
+    }
+    copied {
+        /// particle ID
+        id: u64 = 0;
+        /// velocity used by the force passes (the predicted full-step value)
+        velocity: Vector<D> = [0.0; D];
+        /// particle mass m
+        mass: f64 = 0.0;
+        /// the extensive thermal energy U = m u (the specific u is U / m), as
+        /// used by the force passes
+        thermal_energy: f64 = 0.0, [was "energy"];
+        /// smoothing length h (support radius H = gamma_K h)
+        h: f64 = 0.0;
+        /// the scheme's weight Z (notes [1], [14])
+        weight: f64 = 0.0;
+        /// the smoothed weight y = sum_j Z_j W_ij (notes [2], [14])
+        smoothed: f64 = 0.0;
+        /// volume element V = Z / y
+        volume: f64 = 0.0;
+        /// mass density m / V
+        density: f64 = 0.0;
+        /// pressure p(ρ, u) from the equation of state
+        pressure: f64 = 0.0;
+        /// sound speed c(ρ, u) from the equation of state
+        sound_speed: f64 = 0.0;
+        /// grad-h correction f_i = [1 + h/(D y) dy/dh]^-1 (Springel & Hernquist 2002)
+        grad_h: f64 = 1.0;
+        /// (div v)_i estimated with the weights Z by the smoothing pass (notes
+        /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]
+        balsara_div_v: f64 = 0.0, [was "div_v"];
+        /// |curl v|_i estimated with the weights Z, for the Balsara switch
+        curl_v: f64 = 0.0;
+        /// Balsara (1995) switch in [0, 1]
+        balsara: f64 = 1.0;
+        /// neighbour count inside the particle's own support
+        neighbours: u32 = 0;
+    }
+    owned {
+        // the integrator's state
+        /// acceleration dv/dt
+        acceleration: Vector<D> = [0.0; D];
+        /// dU/dt
+        heating: f64 = 0.0;
+        /// maximum signal velocity over neighbours (for the CFL condition)
+        signal_velocity: f64 = 0.0;
+        /// velocity after the first half kick
+        velocity_half: Vector<D> = [0.0; D];
+        /// thermal energy U after the first half kick
+        thermal_energy_half: f64 = 0.0, [was "energy_half"];
+        /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the volumes V from the force
+        /// pass (notes [6], [18]): drives dV/dt, dZ/dt and the drift of V and h
+        /// with individual steps; compare [`Self::balsara_div_v`]
+        div_v_volume: f64 = 0.0, [was "velocity_divergence"];
+        /// the part of dU/dt due to artificial viscosity
+        viscous_heating: f64 = 0.0;
+        /// a scheme's own evolved variable (Z for `pa` evolve, V for `volume`), kicked
+        /// by the integrator like U without knowing what it is
+        evolved: f64 = 0.0;
+        /// the evolved variable after the first half kick
+        evolved_half: f64 = 0.0;
+        /// d(evolved)/dt, set by the scheme after the force pass
+        evolved_rate: f64 = 0.0;
+        /// a scheme's own scratch within one volume pass (`pa`: its first
+        /// pressure estimate); meaningless between passes
+        scheme_scratch: f64 = 0.0, [transient];
+        // individual time steps (see `crate::timeline`)
+        /// the step each particle may take next, from its CFL condition and the limiter (seconds)
+        step_length: f64 = 0.0;
+        /// start of the particle's current step on the integer timeline of the cycle
+        /// (set for every particle when a cycle opens)
+        step_begin: u64 = 0, [transient];
+        /// end of the particle's current step on the integer timeline of the cycle
+        step_end: u64 = 0, [transient];
+    }
 }
 
 /// One ghost's origin: which owned particle it copies and the periodic shift.
@@ -83,135 +378,6 @@ pub struct GhostOrigin<const D: usize> {
     pub shift: Vector<D>,
 }
 
-/// Runs `$body` with `$v` bound to each field that ghosts copy from their
-/// source, except `position` (which ghosts shift).
-macro_rules! for_each_copied_field {
-    ($p:expr, $v:ident => $body:expr) => {{
-        {
-            let $v = &mut $p.id;
-            $body;
-        }
-        {
-            let $v = &mut $p.velocity;
-            $body;
-        }
-        {
-            let $v = &mut $p.mass;
-            $body;
-        }
-        {
-            let $v = &mut $p.thermal_energy;
-            $body;
-        }
-        {
-            let $v = &mut $p.h;
-            $body;
-        }
-        {
-            let $v = &mut $p.weight;
-            $body;
-        }
-        {
-            let $v = &mut $p.smoothed;
-            $body;
-        }
-        {
-            let $v = &mut $p.volume;
-            $body;
-        }
-        {
-            let $v = &mut $p.density;
-            $body;
-        }
-        {
-            let $v = &mut $p.pressure;
-            $body;
-        }
-        {
-            let $v = &mut $p.sound_speed;
-            $body;
-        }
-        {
-            let $v = &mut $p.grad_h;
-            $body;
-        }
-        {
-            let $v = &mut $p.balsara_div_v;
-            $body;
-        }
-        {
-            let $v = &mut $p.curl_v;
-            $body;
-        }
-        {
-            let $v = &mut $p.balsara;
-            $body;
-        }
-        {
-            let $v = &mut $p.neighbours;
-            $body;
-        }
-    }};
-}
-
-/// Runs `$body` with `$v` bound to each field that only owned particles have.
-macro_rules! for_each_owned_field {
-    ($p:expr, $v:ident => $body:expr) => {{
-        {
-            let $v = &mut $p.acceleration;
-            $body;
-        }
-        {
-            let $v = &mut $p.heating;
-            $body;
-        }
-        {
-            let $v = &mut $p.signal_velocity;
-            $body;
-        }
-        {
-            let $v = &mut $p.velocity_half;
-            $body;
-        }
-        {
-            let $v = &mut $p.thermal_energy_half;
-            $body;
-        }
-        {
-            let $v = &mut $p.div_v_volume;
-            $body;
-        }
-        {
-            let $v = &mut $p.viscous_heating;
-            $body;
-        }
-        {
-            let $v = &mut $p.evolved;
-            $body;
-        }
-        {
-            let $v = &mut $p.evolved_half;
-            $body;
-        }
-        {
-            let $v = &mut $p.evolved_rate;
-            $body;
-        }
-        {
-            let $v = &mut $p.step_length;
-            $body;
-        }
-        {
-            let $v = &mut $p.step_begin;
-            $body;
-        }
-        {
-            let $v = &mut $p.step_end;
-            $body;
-        }
-    }};
-}
-
 impl<const D: usize> Particles<D> {
     /// Number of entries, owned and ghost.
     #[inline]
@@ -219,12 +385,15 @@ impl<const D: usize> Particles<D> {
         self.position.len()
     }
 
+    /// Whether there are no entries.
     #[inline]
     pub fn is_empty(&self) -> bool {
         self.position.is_empty()
     }
 
-    /// Builds owned particles from the initial conditions (`thermal_energy` is U = m u).
+    /// Builds owned particles from the initial conditions (`thermal_energy` is
+    /// U = m u); every other field starts at its initial value, and the
+    /// half-step values at the given ones.
     pub fn from_state(
         position: Vec<Vector<D>>,
         velocity: Vec<Vector<D>>,
@@ -233,40 +402,63 @@ impl<const D: usize> Particles<D> {
         h: Vec<f64>,
         id: Vec<u64>,
     ) -> Self {
-        let n = position.len();
-        Particles {
-            n_owned: n,
-            id,
-            position,
-            velocity_half: velocity.clone(),
-            velocity,
-            mass,
-            thermal_energy_half: thermal_energy.clone(),
-            thermal_energy,
-            h,
-            weight: vec![0.0; n],
-            smoothed: vec![0.0; n],
-            volume: vec![0.0; n],
-            density: vec![0.0; n],
-            pressure: vec![0.0; n],
-            sound_speed: vec![0.0; n],
-            grad_h: vec![1.0; n],
-            balsara_div_v: vec![0.0; n],
-            curl_v: vec![0.0; n],
-            balsara: vec![1.0; n],
-            neighbours: vec![0; n],
-            acceleration: vec![[0.0; D]; n],
-            heating: vec![0.0; n],
-            signal_velocity: vec![0.0; n],
-            div_v_volume: vec![0.0; n],
-            viscous_heating: vec![0.0; n],
-            evolved: vec![0.0; n],
-            evolved_half: vec![0.0; n],
-            evolved_rate: vec![0.0; n],
-            step_length: vec![0.0; n],
-            step_begin: vec![0; n],
-            step_end: vec![0; n],
+        let mut p = Particles::with_len(position.len());
+        p.velocity_half = velocity.clone();
+        p.thermal_energy_half = thermal_energy.clone();
+        p.position = position;
+        p.velocity = velocity;
+        p.mass = mass;
+        p.thermal_energy = thermal_energy;
+        p.h = h;
+        p.id = id;
+        p
+    }
+
+    /// Owned particles from a checkpoint's columns by name: every field that
+    /// checkpoints hold ([`FieldInfo::checkpointed`]), each of `position`'s
+    /// length; the transient fields start at their initial values. A missing
+    /// column, one of the wrong length or type, or one that is not a
+    /// checkpoint field is refused, naming it.
+    pub fn from_columns(columns: Vec<(&str, Column<D>)>) -> Result<Self> {
+        let len_of = |name: &str| {
+            columns
+                .iter()
+                .find(|(c, _)| *c == name)
+                .map(|(_, v)| v.len())
+        };
+        let n = len_of("position").ok_or_else(|| Error::invalid("checkpoint lacks 'position'"))?;
+        for f in Self::FIELDS.iter().filter(|f| f.checkpointed) {
+            match len_of(f.name) {
+                None => {
+                    return Err(Error::invalid(format!("checkpoint lacks '{}'", f.name)));
+                }
+                Some(len) if len != n => {
+                    return Err(Error::invalid(format!(
+                        "checkpoint array '{}' has {len} entries but 'position' has {n}",
+                        f.name
+                    )));
+                }
+                Some(_) => {}
+            }
         }
+        let mut p = Particles::with_len(n);
+        for (name, column) in columns {
+            let wanted = Self::FIELDS
+                .iter()
+                .find(|f| f.name == name && f.checkpointed);
+            let Some(f) = wanted else {
+                return Err(Error::invalid(format!(
+                    "'{name}' is not a particle array of checkpoints"
+                )));
+            };
+            if p.replace_field(name, column).is_err() {
+                return Err(Error::invalid(format!(
+                    "checkpoint array '{name}' does not hold {:?} values",
+                    f.kind
+                )));
+            }
+        }
+        Ok(p)
     }
 
     /// Drops every ghost entry (capacity is kept, so re-adding does not allocate).
@@ -426,5 +618,77 @@ impl<const D: usize> Words for [f64; D] {
         x.copy_from_slice(&w[*at..*at + D]);
         *at += D;
         x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint's columns of `p`'s owned particles.
+    fn columns(p: &Particles<2>) -> Vec<(&'static str, Column<2>)> {
+        Particles::<2>::FIELDS
+            .iter()
+            .filter(|f| f.checkpointed)
+            .map(|f| (f.name, p.field(f.name).unwrap().to_column(p.n_owned)))
+            .collect()
+    }
+
+    #[test]
+    fn the_field_table_names_every_field_once_with_its_type() {
+        let fields = Particles::<2>::FIELDS;
+        let p = Particles::<2>::with_len(3);
+        for (k, f) in fields.iter().enumerate() {
+            assert!(fields[..k].iter().all(|g| g.name != f.name), "{}", f.name);
+            let kind = match p.field(f.name).unwrap() {
+                FieldRef::Scalar(_) => FieldType::Scalar,
+                FieldRef::Vector(_) => FieldType::Vector,
+                FieldRef::Id(_) => FieldType::Id,
+                FieldRef::Count(_) => FieldType::Count,
+            };
+            assert_eq!(kind, f.kind, "{}", f.name);
+        }
+        assert_eq!(fields[0].name, "position");
+        assert_eq!(fields.iter().filter(|f| f.checkpointed).count(), 28);
+        let copied = fields.iter().filter(|f| f.scope == FieldScope::Copied);
+        assert_eq!(copied.count(), 17);
+    }
+
+    #[test]
+    fn a_checkpoint_restores_every_field_and_refuses_a_wrong_length_naming_it() {
+        let mut p = Particles::<2>::from_state(
+            vec![[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]],
+            vec![[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]],
+            vec![1.0, 2.0, 3.0],
+            vec![4.0, 5.0, 6.0],
+            vec![0.1, 0.2, 0.3],
+            vec![7, 8, 9],
+        );
+        p.neighbours = vec![10, 11, 12];
+        p.step_end = vec![1, 2, 3];
+        let q = Particles::from_columns(columns(&p)).unwrap();
+        assert_eq!(columns(&q), columns(&p));
+        // transient fields start afresh
+        assert_eq!(q.step_end, vec![0; 3]);
+        for k in 0..columns(&p).len() {
+            let mut c = columns(&p);
+            let name = c[k].0;
+            c[k].1 = p.field(name).unwrap().to_column(2);
+            let e = Particles::from_columns(c).unwrap_err();
+            assert!(
+                e.message.contains(&format!("'{name}'"))
+                    && e.message.contains('2')
+                    && e.message.contains('3'),
+                "{name}: {}",
+                e.message
+            );
+        }
+        let mut c = columns(&p);
+        c.retain(|(name, _)| *name != "curl_v");
+        let e = Particles::from_columns(c).unwrap_err();
+        assert!(e.message.contains("lacks 'curl_v'"), "{}", e.message);
+        let mut c = columns(&p);
+        c[3].1 = Column::Id(vec![0; 3]);
+        assert!(Particles::from_columns(c).is_err());
     }
 }

@@ -5,8 +5,8 @@
 //! The integrator knows nothing of the scheme: it asks the scheme for
 //! volumes, and the shared force pass for accelerations and heating. The
 //! pipeline after a drift is two steps: neighbours and volumes
-//! ([`Simulation::neighbours_and_volumes`], which rebuilds the ghosts when
-//! the supports outgrow them), then forces ([`Simulation::forces`]).
+//! (`neighbours_and_volumes`, which rebuilds the ghosts when
+//! the supports outgrow them), then forces (`forces`).
 //! Initial conditions and their checks are in `initial.rs`.
 
 mod global;
@@ -29,7 +29,7 @@ use crate::force;
 use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::kernel::{Kernel, KernelKind};
-use crate::particles::Particles;
+use crate::particles::{Column, Particles};
 use crate::scheme::{Scheme, SchemeChoice, VolumePass, VolumeReport};
 use crate::sfc;
 use crate::smoothing::{Reach, SmoothingSettings};
@@ -334,52 +334,30 @@ impl<const D: usize> Simulation<D> {
         (self.time, self.steps, self.dt_next, self.scheme.state())
     }
 
-    /// Restores a checkpoint's clock and scheme state; the caller has already
-    /// replaced the owned particle arrays (all of the same length).
-    pub fn restore_clock_and_scheme_state(
+    /// Restores a checkpoint: the owned particles from its columns by name
+    /// (every field checkpoints hold, each as long as `position`; see
+    /// [`Particles::from_columns`]), its clock and the scheme's own state. A
+    /// checkpoint that cannot be used is refused, naming what is wrong, and
+    /// leaves the simulation as it was.
+    pub fn restore_checkpoint(
         &mut self,
+        columns: Vec<(&str, Column<D>)>,
         time: f64,
         steps: u64,
         dt_next: f64,
         state: &[f64],
     ) -> Result<()> {
-        let p = &mut self.parts;
-        p.n_owned = p.position.len();
-        let n = p.n_owned;
-        let lens = [
-            p.id.len(),
-            p.velocity.len(),
-            p.mass.len(),
-            p.thermal_energy.len(),
-            p.h.len(),
-            p.volume.len(),
-            p.acceleration.len(),
-            p.heating.len(),
-            p.velocity_half.len(),
-            p.thermal_energy_half.len(),
-            p.evolved.len(),
-            p.evolved_half.len(),
-            p.evolved_rate.len(),
-            p.step_length.len(),
-            p.weight.len(),
-            p.smoothed.len(),
-        ];
-        if lens.iter().any(|&l| l != n) {
-            return Err(Error::invalid(format!(
-                "checkpoint arrays have different lengths: {n} positions, {lens:?}"
-            )));
-        }
+        let parts = Particles::from_columns(columns)?;
         if !(time.is_finite() && dt_next.is_finite() && dt_next > 0.0) {
             return Err(Error::invalid(format!(
                 "checkpoint clock is not usable: time {time}, next dt {dt_next}"
             )));
         }
+        self.parts = parts;
         self.time = time;
         self.steps = steps;
         self.dt_next = dt_next;
         self.scheme.set_state(state);
-        self.parts.step_begin.resize(n, 0);
-        self.parts.step_end.resize(n, 0);
         self.limiter_scratch.forget_entries();
         self.all_active = false;
         Ok(())

@@ -11,6 +11,7 @@ use vesph_core::eos::EosChoice;
 use vesph_core::error::{Error, ErrorKind};
 use vesph_core::geometry::SimBox;
 use vesph_core::kernel::{Kernel, KernelKind};
+use vesph_core::particles::{Column, FieldInfo, FieldRef, FieldType, Particles};
 use vesph_core::scheme::{Relaxation, SchemeChoice, VolumeSolver, ZUpdate};
 use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::smoothing::SmoothingSettings;
@@ -215,13 +216,10 @@ fn build<const D: usize>(
     Simulation::with_comm(ic, config, comm()).map_err(to_py)
 }
 
-/// (checkpoint name, the name an older checkpoint used) of the renamed particle fields.
-const LEGACY_NAMES: [(&str, &str); 4] = [
-    ("thermal_energy", "energy"),
-    ("thermal_energy_half", "energy_half"),
-    ("balsara_div_v", "div_v"),
-    ("div_v_volume", "velocity_divergence"),
-];
+/// The fields of the engine's field list that checkpoints hold, in its order.
+fn checkpoint_fields<const D: usize>(_: &Particles<D>) -> impl Iterator<Item = &'static FieldInfo> {
+    Particles::<D>::FIELDS.iter().filter(|f| f.checkpointed)
+}
 
 /// An SPH simulation held by the engine.
 #[pyclass(module = "vesph._engine", subclass)]
@@ -488,23 +486,26 @@ impl Engine {
         Ok(d)
     }
 
-    /// Everything needed to continue bit for bit: every owned particle array in
-    /// the engine's order (vectors flattened to (N, dim)), "time", "steps",
-    /// "dt_next" and "scheme_state".
+    /// Everything needed to continue bit for bit: every owned particle array
+    /// that checkpoints hold, by its name in the engine's field list
+    /// (`Particles::FIELDS`), in the engine's order (vectors as (N, dim)),
+    /// with "time", "steps", "dt_next" and "scheme_state".
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let dim = self.dim();
         dispatch!(&self.inner, s => {
             let p = &s.parts;
             let n = p.n_owned;
-            macro_rules! scalars { ($($f:ident),*) => { $( d.set_item(stringify!($f), PyArray1::from_slice(py, &p.$f[..n]))?; )* } }
-            macro_rules! vectors { ($($f:ident),*) => { $( d.set_item(stringify!($f), flatten(&p.$f[..n]).into_pyarray(py).reshape([n, dim])?)?; )* } }
-            scalars!(mass, thermal_energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, balsara_div_v, curl_v,
-                     balsara, heating, signal_velocity, thermal_energy_half, div_v_volume, viscous_heating, evolved,
-                     evolved_half, evolved_rate, step_length);
-            vectors!(position, velocity, acceleration, velocity_half);
-            d.set_item("id", PyArray1::from_slice(py, &p.id[..n]))?;
-            d.set_item("neighbours", PyArray1::from_slice(py, &p.neighbours[..n]))?;
+            for f in checkpoint_fields(p) {
+                let array = match p.field(f.name) {
+                    Some(FieldRef::Scalar(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
+                    Some(FieldRef::Vector(v)) => flatten(&v[..n]).into_pyarray(py).reshape([n, dim])?.into_any(),
+                    Some(FieldRef::Id(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
+                    Some(FieldRef::Count(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
+                    None => unreachable!("every field of the table has an array"),
+                };
+                d.set_item(f.name, array)?;
+            }
             let (time, steps, dt_next, scheme_state) = s.clock_and_scheme_state();
             d.set_item("time", time)?;
             d.set_item("steps", steps)?;
@@ -515,42 +516,37 @@ impl Engine {
     }
 
     /// Restores what `state()` returned (into an engine built with the same
-    /// settings). A checkpoint written before the particle fields were renamed
-    /// is read under the old names ("energy", "energy_half", "div_v",
-    /// "velocity_divergence").
+    /// settings). A checkpoint written before a particle field was renamed is
+    /// read under the field's old name (`FieldInfo::legacy_name`: "energy",
+    /// "energy_half", "div_v", "velocity_divergence"). A checkpoint that cannot
+    /// be used (an array missing, or of another length than "position") is
+    /// refused, naming it, and leaves the engine as it was.
     fn load_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
         let item = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-            let old = LEGACY_NAMES
-                .iter()
-                .find(|(new, _)| *new == k)
-                .map(|(_, old)| *old);
-            match (state.get_item(k)?, old) {
-                (Some(v), _) => Some(v),
-                (None, Some(old)) => state.get_item(old)?,
-                (None, None) => None,
+            state
+                .get_item(k)?
+                .ok_or_else(|| PyValueError::new_err(format!("checkpoint lacks '{k}'")))
+        };
+        let array = |f: &FieldInfo| -> PyResult<Bound<'_, PyAny>> {
+            match (state.get_item(f.name)?, f.legacy_name) {
+                (Some(v), _) => Ok(v),
+                (None, Some(old)) if state.contains(old)? => item(old),
+                _ => item(f.name),
             }
-            .ok_or_else(|| PyValueError::new_err(format!("checkpoint lacks '{k}'")))
         };
         dispatch!(&mut self.inner, s => {
-            s.parts.truncate_ghosts();
-            macro_rules! scalars { ($($f:ident),*) => { $( {
-                let a: PyReadonlyArray1<f64> = item(stringify!($f))?.extract()?;
-                s.parts.$f = a.as_array().to_vec();
-            } )* } }
-            macro_rules! vectors { ($($f:ident),*) => { $( {
-                let a: PyReadonlyArray2<f64> = item(stringify!($f))?.extract()?;
-                s.parts.$f = vectors(stringify!($f), &a)?;
-            } )* } }
-            scalars!(mass, thermal_energy, h, weight, smoothed, volume, density, pressure, sound_speed, grad_h, balsara_div_v, curl_v,
-                     balsara, heating, signal_velocity, thermal_energy_half, div_v_volume, viscous_heating, evolved,
-                     evolved_half, evolved_rate, step_length);
-            vectors!(position, velocity, acceleration, velocity_half);
-            let ids: PyReadonlyArray1<u64> = item("id")?.extract()?;
-            s.parts.id = ids.as_array().to_vec();
-            let nb: PyReadonlyArray1<u32> = item("neighbours")?.extract()?;
-            s.parts.neighbours = nb.as_array().to_vec();
+            let mut columns = Vec::new();
+            for f in checkpoint_fields(&s.parts) {
+                let a = array(f)?;
+                columns.push((f.name, match f.kind {
+                    FieldType::Scalar => Column::Scalar(a.extract::<PyReadonlyArray1<f64>>()?.as_array().to_vec()),
+                    FieldType::Vector => Column::Vector(vectors(f.name, &a.extract::<PyReadonlyArray2<f64>>()?)?),
+                    FieldType::Id => Column::Id(a.extract::<PyReadonlyArray1<u64>>()?.as_array().to_vec()),
+                    FieldType::Count => Column::Count(a.extract::<PyReadonlyArray1<u32>>()?.as_array().to_vec()),
+                }));
+            }
             let scheme_state: Vec<f64> = item("scheme_state")?.extract()?;
-            s.restore_clock_and_scheme_state(item("time")?.extract()?, item("steps")?.extract()?,
+            s.restore_checkpoint(columns, item("time")?.extract()?, item("steps")?.extract()?,
                 item("dt_next")?.extract()?, &scheme_state).map_err(to_py)?;
             // a checkpoint holds every rank's particles: keep this rank's
             s.keep_own_share();

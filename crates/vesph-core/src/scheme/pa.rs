@@ -281,7 +281,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                             p.mass[i] * p.smoothed[i] / p.weight[i],
                             p.thermal_energy[i] / p.mass[i],
                         );
-                        p.volume[i] = pressure;
+                        p.scheme_scratch[i] = pressure;
                         p_max = p_max.max(pressure);
                     }
                     let p_max = pass.ghosts.comm().max_f64(p_max);
@@ -291,7 +291,7 @@ impl<const D: usize> Scheme<D> for PressurePower {
                         ));
                     }
                     for i in 0..n {
-                        p.smoothed[i] = p.volume[i].max(1e-6 * p_max).powf(self.s.alpha);
+                        p.smoothed[i] = p.scheme_scratch[i].max(1e-6 * p_max).powf(self.s.alpha);
                     }
                 }
                 self.iterate(pass, &mut report)?;
