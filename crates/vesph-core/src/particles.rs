@@ -171,6 +171,20 @@ macro_rules! checkpointed {
     };
 }
 
+/// The [`FieldInfo`] of field `$name` of type `$t` held by `$scope` entries,
+/// with the field's options (see `particle_fields!`).
+macro_rules! field_info {
+    ($name:ident, $scope:ident, $t:ty $(, $($opt:tt)*)?) => {
+        FieldInfo {
+            name: stringify!($name),
+            scope: FieldScope::$scope,
+            kind: <Vec<$t> as FieldStorage<D>>::TYPE,
+            checkpointed: checkpointed!($($($opt)*)?),
+            legacy_name: legacy_name!($($($opt)*)?),
+        }
+    };
+}
+
 /// Generates, from one list of fields (see the module notes), the
 /// [`Particles`] struct, `with_len`, the table [`Particles::FIELDS`], the
 /// by-name access, and the macros `for_each_copied_field!` and
@@ -199,27 +213,9 @@ macro_rules! particle_fields {
             /// Every field: name (the checkpoint name), scope, type, whether
             /// checkpoints hold it, and its older checkpoint name.
             pub const FIELDS: &'static [FieldInfo] = &[
-                $( FieldInfo {
-                    name: stringify!($sf),
-                    scope: FieldScope::Copied,
-                    kind: <Vec<$st> as FieldStorage<D>>::TYPE,
-                    checkpointed: checkpointed!($($($so)*)?),
-                    legacy_name: legacy_name!($($($so)*)?),
-                }, )*
-                $( FieldInfo {
-                    name: stringify!($cf),
-                    scope: FieldScope::Copied,
-                    kind: <Vec<$ct> as FieldStorage<D>>::TYPE,
-                    checkpointed: checkpointed!($($($co)*)?),
-                    legacy_name: legacy_name!($($($co)*)?),
-                }, )*
-                $( FieldInfo {
-                    name: stringify!($of),
-                    scope: FieldScope::Owned,
-                    kind: <Vec<$ot> as FieldStorage<D>>::TYPE,
-                    checkpointed: checkpointed!($($($oo)*)?),
-                    legacy_name: legacy_name!($($($oo)*)?),
-                }, )*
+                $( field_info!($sf, Copied, $st $(, $($so)*)?), )*
+                $( field_info!($cf, Copied, $ct $(, $($co)*)?), )*
+                $( field_info!($of, Owned, $ot $(, $($oo)*)?), )*
             ];
 
             /// `n` owned particles, every field at its initial value.
