@@ -84,6 +84,9 @@ SCHEMA: Dict[str, Dict[str, Key]] = {
         "dim": Key("int", 1, "number of spatial dimensions", choices=(1, 2, 3)),
         "resolution": Key("int", 0, "particles across the problem's reference length, e.g. the left half "
                           "of a shock tube; 0 = problem default", check=_bound(0, lo_closed=True)),
+        "test": Key("int", 1, "which of Toro's (2009) five Riemann problems `riemann` runs (its states, "
+                    "and its end time as the default of time.end); ignored by every other problem",
+                    choices=(1, 2, 3, 4, 5)),
     },
     "initial_conditions": {
         "file": Key("str", None, "HDF5 file in the SWIFT/GADGET layout to start from instead of a problem"),
@@ -383,11 +386,23 @@ def for_target(path=None, problem=None, overrides=()) -> Params:
     if path is not None and problem is not None:
         raise ValueError("give path or problem, not both")
     if problem is not None:
-        return load_params(overrides=overrides, problem_defaults=problems.defaults_of(problem))
+        first = load_params(overrides=overrides, problem_defaults=problems.defaults_of(problem))
+        return _with_own_defaults(first, problem, dict(overrides=overrides), problems.defaults_of)
     if path is None:
         return load_params(overrides=overrides)
     name = load_params(path=path, overrides=overrides)["problem.name"]
-    return load_params(path=path, overrides=overrides, problem_defaults=problems.DEFAULTS.get(name, {}) if name else {})
+    if not name or name not in problems.SPECS:
+        return load_params(path=path, overrides=overrides, problem_defaults={})
+    first = load_params(path=path, overrides=overrides, problem_defaults=problems.defaults_for(name))
+    return _with_own_defaults(first, name, dict(path=path, overrides=overrides), problems.defaults_for)
+
+
+def _with_own_defaults(first: Params, name: str, load: dict, defaults) -> Params:
+    """`first` (loaded with problem `name`'s defaults), or loaded again (`load`: load_params' arguments)
+    with the defaults that follow from the problem's own keys in it (riemann's problem.test gives
+    time.end), where those differ."""
+    plain, own = defaults(name), defaults(name, first)
+    return first if own == plain else load_params(problem_defaults=own, **load)
 
 
 def _fmt(v: Any) -> str:

@@ -279,6 +279,7 @@ def _volumes(snap: dict) -> np.ndarray:
 def exact_for(snap: dict):
     """exact(x, t) of the built-in problem named in the snapshot's /Parameters, or None."""
     from . import problems
+    from .params import SCHEMA
 
     params = snap.get("params") or {}
     name = params.get("problem.name")
@@ -289,7 +290,11 @@ def exact_for(snap: dict):
     try:
         gamma = float(params.get("hydro.gamma", snap.get("gamma", 5.0 / 3.0)))
         resolution = int(params.get("problem.resolution", 0))
-        return problems.make(str(name), int(snap["dim"]), resolution, gamma).exact
+        # the problem's own keys (riemann's problem.test); snapshots written before a key existed
+        # ran at its default
+        own = {k: int(params.get(f"problem.{k}", SCHEMA["problem"][k].default))
+               for k in problems.SPECS[str(name)].keys}
+        return problems.make(str(name), int(snap["dim"]), resolution, gamma, **own).exact
     except (ValueError, TypeError, KeyError):
         return None
 

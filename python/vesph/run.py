@@ -225,7 +225,8 @@ def build_problem(params: Params) -> Problem:
     name = params["problem.name"]
     if not name:
         raise ValueError("no problem.name and no initial_conditions.file: nothing to run")
-    return problems.make(name, params["problem.dim"], params["problem.resolution"], params["hydro.gamma"])
+    return problems.make(name, params["problem.dim"], params["problem.resolution"], params["hydro.gamma"],
+                         **(problems.options_of(name, params) if name in problems.SPECS else {}))
 
 
 class StepLog:
@@ -655,7 +656,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
         if want_plot:
             from .plot import shock_tube
 
-            note = f" (waves from x = ±1 in the window since t = {ts:.3g})" if seam else ""
+            note = f" (waves from x = ±{float(problem.box_hi[0]):g} in the window since t = {ts:.3g})" if seam else ""
             shock_tube({engine.scheme: arrays}, problem.exact, engine.time, out / f"{problem.name}.png",
                        title=f"{problem.name}, {problem.dim}-D, {engine.scheme}, t = {engine.time:g}{note}",
                        dim=problem.dim, window=problem.window)

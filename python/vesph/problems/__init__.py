@@ -8,7 +8,7 @@ from typing import Callable, Dict
 
 from .base import Problem, ProblemSpec
 from ..errors import InputError
-from . import contact, gresho, kh, noh, sedov, shocktube, square, tube_metrics
+from . import contact, gresho, kh, noh, sedov, shocktube, square, toro, tube_metrics
 
 #: every built-in problem: its generator, parameter defaults, metrics, dimensions, one line about it
 #: and (radial problems) the validation figure's reference profile
@@ -18,6 +18,9 @@ SPECS: Dict[str, ProblemSpec] = {s.name: s for s in (
     ProblemSpec("strong-shock", shocktube.strong_shock, shocktube.STRONG_SHOCK_DEFAULTS,
                 tube_metrics.strong_shock_metrics, (1, 2, 3),
                 "Toro's test 3, a strong shock (P = 1000 | 0.01), against the exact solution"),
+    ProblemSpec("riemann", toro.make, toro.DEFAULTS, toro.metrics, (1, 2, 3),
+                "Toro's five Riemann problems (problem.test = 1..5) against the exact solution",
+                keys=("test",), defaults_for=toro.defaults_for),
     ProblemSpec("contact", contact.make, contact.DEFAULTS, contact.metrics, (1, 2),
                 "a contact discontinuity (density 4 | 1) at rest at uniform pressure"),
     ProblemSpec("contact-moving", contact.make_moving, contact.MOVING_DEFAULTS, contact.metrics, (1, 2),
@@ -57,9 +60,25 @@ def names():
     return sorted(GENERATORS)
 
 
-def defaults_of(name: str) -> dict:
-    """Problem `name`'s parameter defaults (dotted keys), with ``problem.name`` set to it."""
-    return dict(DEFAULTS[name], **{"problem.name": name})
+def options_of(name: str, params) -> dict:
+    """Problem `name`'s own keys (SPECS[name].keys) as `make` takes them, {key: params["problem.KEY"]}."""
+    return {k: params[f"problem.{k}"] for k in SPECS[name].keys}
+
+
+def defaults_for(name: str, params=None) -> dict:
+    """Problem `name`'s parameter defaults (dotted keys); with `params` (a Params, or a dict of dotted
+    keys) also those that follow from its own keys there (ProblemSpec.defaults_for), such as
+    riemann's time.end for its problem.test."""
+    spec = SPECS[name]
+    out = dict(spec.defaults)
+    if spec.defaults_for is not None and params is not None:
+        out.update(spec.defaults_for(options_of(name, params)))
+    return out
+
+
+def defaults_of(name: str, params=None) -> dict:
+    """As `defaults_for`, with ``problem.name`` set to `name`."""
+    return dict(defaults_for(name, params), **{"problem.name": name})
 
 
 def physical_memory() -> float:
@@ -77,24 +96,25 @@ def _bytes(n: float) -> str:
     return f"{n / 1024:.3g} KiB"
 
 
-def estimated_particles(name: str, dim: int, resolution: int, gamma: float) -> float:
+def estimated_particles(name: str, dim: int, resolution: int, gamma: float, **options) -> float:
     """The particle count of problem `name` at `resolution` (0: the default), without building it:
     the counts at the default resolution r0 and at 2 r0 give the power of the resolution it grows
-    with (dim for a box, 1 for a tube of fixed cross-section in lattice spacings)."""
-    base = GENERATORS[name](dim=dim, resolution=0, gamma=gamma)
+    with (dim for a box, 1 for a tube of fixed cross-section in lattice spacings). `options`: the
+    problem's own keys (see `make`)."""
+    base = GENERATORS[name](dim=dim, resolution=0, gamma=gamma, **options)
     n0 = base.info.get("resolution") if base.info else None
     if not resolution or not n0:
         return float(len(base.masses))
-    double = GENERATORS[name](dim=dim, resolution=2 * n0, gamma=gamma)
+    double = GENERATORS[name](dim=dim, resolution=2 * n0, gamma=gamma, **options)
     power = max(1, min(dim, round(math.log2(len(double.masses) / len(base.masses)))))
     return len(base.masses) * (float(resolution) / float(n0)) ** power
 
 
-def check_memory(name: str, dim: int, resolution: int, gamma: float) -> None:
+def check_memory(name: str, dim: int, resolution: int, gamma: float, **options) -> None:
     """Refuses (InputError) a resolution whose particles would not fit in this machine's memory."""
     if not resolution:
         return
-    n = estimated_particles(name, dim, resolution, gamma)
+    n = estimated_particles(name, dim, resolution, gamma, **options)
     need, have = n * BYTES_PER_PARTICLE, physical_memory()
     if need > have:
         raise InputError(f"problem.resolution = {resolution}: {name} in {dim}-D would have about {n:.3g} particles "
@@ -102,13 +122,20 @@ def check_memory(name: str, dim: int, resolution: int, gamma: float) -> None:
                          f"than this machine's {_bytes(have)}")
 
 
-def make(name: str, dim: int, resolution: int, gamma: float) -> Problem:
+def make(name: str, dim: int, resolution: int, gamma: float, **options) -> Problem:
     """Builds the initial conditions of problem `name`; refuses (InputError) a resolution whose
-    particles would not fit in memory, before allocating them."""
+    particles would not fit in memory, before allocating them. `options` are values of the problem's
+    own keys (SPECS[name].keys, e.g. ``test=3`` for riemann; `options_of` reads them from Params);
+    those of other problems are ignored, as problem.test is for every problem but riemann."""
     if name not in GENERATORS:
         raise ValueError(f"unknown problem '{name}' (known: {', '.join(names())})")
-    check_memory(name, dim, resolution, gamma)
-    return GENERATORS[name](dim=dim, resolution=resolution, gamma=gamma)
+    unknown = set(options) - {k for s in SPECS.values() for k in s.keys}
+    if unknown:
+        raise TypeError(f"make: no problem takes {', '.join(sorted(unknown))} (problem keys: "
+                        f"{', '.join(sorted({k for s in SPECS.values() for k in s.keys}))})")
+    own = {k: v for k, v in options.items() if k in SPECS[name].keys}
+    check_memory(name, dim, resolution, gamma, **own)
+    return GENERATORS[name](dim=dim, resolution=resolution, gamma=gamma, **own)
 
 
 def metrics(name: str, arrays: dict, time: float, problem: Problem) -> dict:

@@ -70,3 +70,8 @@ class ProblemSpec:
     about: str
     #: the validation figure's radial profile against its reference (None: the density, no reference)
     profile: Optional[RadialProfile] = None
+    #: its own problem.KEY parameters beyond dim and resolution, passed to `make` as keywords
+    #: (("test",) for riemann); every other problem ignores them
+    keys: tuple = ()
+    #: defaults that follow from those keys: defaults_for({key: value}) -> {dotted: value}, over `defaults`
+    defaults_for: Optional[Callable[[dict], dict]] = None
