@@ -1,4 +1,8 @@
 #![warn(missing_docs)]
+// axis loops `for k in 0..D` index several [f64; D] vectors by one axis k; zips would hide the axis
+#![allow(clippy::needless_range_loop)]
+// `!(x > 0.0)` is deliberate: unlike `x <= 0.0` it also rejects NaN
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 //! vesph-core: the engine of vesph, an SPH code for the volume-element family
 //! of formulations (standard SPH, DISPH, pressure-power and volume schemes).
 //!

@@ -24,8 +24,8 @@ fn from_cells<const D: usize>(
     let xi = parts.position[i];
     grid.for_each_candidate(&xi, radius, |j| {
         let mut r2 = 0.0;
-        for k in 0..D {
-            r2 += (xi[k] - parts.position[j][k]).powi(2);
+        for (a, b) in xi.iter().zip(&parts.position[j]) {
+            r2 += (a - b).powi(2);
         }
         if r2 < radius * radius && j != i {
             let (src, shift) = if j < parts.n_owned {

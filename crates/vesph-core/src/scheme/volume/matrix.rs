@@ -21,6 +21,15 @@ pub(super) struct Shared<T>(pub *mut T);
 unsafe impl<T> Send for Shared<T> {}
 unsafe impl<T> Sync for Shared<T> {}
 
+impl<T> Shared<T> {
+    /// The pointer. A closure calling this captures the whole `Shared` (which
+    /// is `Sync`), where one reading the field `.0` would capture the bare pointer.
+    #[inline(always)]
+    pub(super) fn ptr(self) -> *mut T {
+        self.0
+    }
+}
+
 #[derive(Clone, Debug, Default)]
 pub struct SparseRows {
     offsets: Vec<usize>,

@@ -133,7 +133,6 @@ impl VolumeScheme {
             let shared = Shared(pass.parts.volume.as_mut_ptr());
             let colours = &self.colours;
             colours.cells_of(colour).par_iter().for_each(|&c| {
-                let shared = shared;
                 for &r in colours.members(c as usize) {
                     let (r, i) = (r as usize, colours.entry(r as usize));
                     // SAFETY: cells are no smaller than every support radius and
@@ -145,9 +144,9 @@ impl VolumeScheme {
                     // another thread writes it.
                     let (off, diag) = self
                         .rows
-                        .row(r, |j| unsafe { *shared.0.add(ghosts.resolve(j, n)) });
+                        .row(r, |j| unsafe { *shared.ptr().add(ghosts.resolve(j, n)) });
                     unsafe {
-                        let v = shared.0.add(i);
+                        let v = shared.ptr().add(i);
                         *v = (1.0 - omega) * *v + omega * (1.0 - off) / diag;
                     }
                 }
