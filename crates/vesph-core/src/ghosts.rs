@@ -86,6 +86,7 @@ impl<const D: usize> Default for GhostLayer<D> {
 }
 
 impl<const D: usize> GhostLayer<D> {
+    /// An empty layer whose other ranks are `comm`'s.
     pub fn with_comm(comm: Arc<dyn Comm>) -> Self {
         GhostLayer {
             origins: Vec::new(),
@@ -100,6 +101,7 @@ impl<const D: usize> GhostLayer<D> {
         }
     }
 
+    /// The other ranks.
     pub fn comm(&self) -> &dyn Comm {
         self.comm.as_ref()
     }
@@ -414,6 +416,7 @@ impl<const D: usize> GhostLayer<D> {
         self.origins.len() + self.remote
     }
 
+    /// Whether there are no ghosts.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

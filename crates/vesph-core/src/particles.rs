@@ -370,7 +370,9 @@ particle_fields! {
 /// One ghost's origin: which owned particle it copies and the periodic shift.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GhostOrigin<const D: usize> {
+    /// the owned particle it copies
     pub source: usize,
+    /// the periodic shift added to its position
     pub shift: Vector<D>,
 }
 
@@ -563,7 +565,9 @@ impl<const D: usize> Particles<D> {
 
 /// A field value as f64 words in a message (integers bit for bit).
 pub trait Words: Sized {
+    /// Appends the value's words to `out`.
     fn put(&self, out: &mut Vec<f64>);
+    /// Reads a value from `w` at `at`, advancing `at` past it.
     fn take(w: &[f64], at: &mut usize) -> Self;
 }
 

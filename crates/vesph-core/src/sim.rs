@@ -74,12 +74,17 @@ fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) -> bool
 /// Run settings of the engine (the parameter file's physics and time keys).
 #[derive(Clone, Debug)]
 pub struct Config {
+    /// the member of the family and its own settings
     pub scheme: SchemeChoice,
+    /// the smoothing kernel
     pub kernel: KernelKind,
     /// adiabatic index γ
     pub gamma: f64,
+    /// the equation of state
     pub eos: EosChoice,
+    /// the smoothing-length solve: eta, tolerance, iterations
     pub smoothing: SmoothingSettings,
+    /// artificial viscosity (Monaghan 1997) and the Balsara switch
     pub viscosity: Viscosity,
     /// Courant factor C in Δt = C h / v_sig
     pub cfl: f64,
@@ -131,13 +136,18 @@ impl Default for Config {
 /// Conserved totals over the owned particles.
 #[derive(Clone, Copy, Debug)]
 pub struct Totals<const D: usize> {
+    /// Σ m
     pub mass: f64,
+    /// Σ m v
     pub momentum: [f64; D],
+    /// Σ ½ m v²
     pub kinetic: f64,
+    /// Σ U, the thermal energy
     pub internal: f64,
 }
 
 impl<const D: usize> Totals<D> {
+    /// The total energy, kinetic plus thermal.
     pub fn energy(&self) -> f64 {
         self.kinetic + self.internal
     }
@@ -167,24 +177,34 @@ pub struct PassTimings {
     pub wakeups: u64,
     /// closing kicks that took the exponential form of [`advance_energy`]
     pub energy_limited: u64,
+    /// steps (cycles, with individual steps) taken
     pub steps: u64,
 }
 
 /// One line of the per-step log.
 #[derive(Clone, Copy, Debug)]
 pub struct StepRecord<const D: usize> {
+    /// the step just completed
     pub step: u64,
+    /// the time after it
     pub time: f64,
+    /// its length
     pub dt: f64,
+    /// what its volume pass reported (iterations, residual)
     pub volume: VolumeReport,
+    /// the conserved totals after it
     pub totals: Totals<D>,
 }
 
 /// A running simulation in `D` dimensions.
 pub struct Simulation<const D: usize> {
+    /// the particles, owned and ghost
     pub parts: Particles<D>,
+    /// the box and which axes are periodic
     pub sim_box: SimBox<D>,
+    /// the kernel, for this dimension
     pub kernel: Kernel,
+    /// the run's settings
     pub config: Config,
     eos: Box<dyn EquationOfState>,
     scheme: Box<dyn Scheme<D>>,
@@ -202,12 +222,16 @@ pub struct Simulation<const D: usize> {
     /// the other ranks (one process: [`Serial`]) and this rank's stretch of the curve
     comm: Arc<dyn Comm>,
     domain: Domain,
+    /// the simulated time
     pub time: f64,
+    /// completed steps (cycles, with individual steps)
     pub steps: u64,
     dt_next: f64,
+    /// what the last volume pass reported
     pub last_volume_report: VolumeReport,
     /// per-step records since the log was last drained
     pub step_log: Vec<StepRecord<D>>,
+    /// time and work per pass since the last reset
     pub timings: PassTimings,
     /// why a step failed part-way: the state is then half-updated, and every
     /// later step is refused (`steps` and `time` stay at the last completed step)
@@ -348,6 +372,7 @@ impl<const D: usize> Simulation<D> {
         self.parts.n_owned
     }
 
+    /// Whether no particle is owned here.
     pub fn is_empty(&self) -> bool {
         self.parts.n_owned == 0
     }
@@ -608,7 +633,7 @@ impl<const D: usize> Simulation<D> {
     fn maybe_resort(&mut self) {
         if self.config.resort_every > 0
             && self.steps > 0
-            && self.steps % self.config.resort_every == 0
+            && self.steps.is_multiple_of(self.config.resort_every)
         {
             self.parts.truncate_ghosts();
             if self.comm.is_parallel() {

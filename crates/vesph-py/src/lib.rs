@@ -54,15 +54,13 @@ macro_rules! dispatch {
     };
 }
 
-/// The scheme `name` with its own settings from `options` (the parameter
-/// file's `scheme:` keys other than `name`); missing keys keep their defaults.
 /// The engine's value of setting `key` from a Python object, by the key's type.
 fn setting_value(key: &Key, name: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
     let wrong = || {
-        PyErr::from(to_py(Error::invalid(format!(
+        to_py(Error::invalid(format!(
             "{name} must be {}, got {v}",
             key.kind()
-        ))))
+        )))
     };
     Ok(match key.default {
         KeyDefault::Float(_) if !v.is_instance_of::<PyBool>() => {
