@@ -135,8 +135,11 @@ pub fn order_free_sums<const K: usize>(
     let mut acc = [0i128; K];
     for i in 0..n {
         for (k, t) in term(i).into_iter().enumerate() {
-            // truncation of an exactly scaled value: the same integer on every rank
-            acc[k] += times_power_of_two(t, scale[k]) as i128;
+            // truncation of an exactly scaled value: the same integer on every
+            // rank (a quantity with a non-finite term is summed plainly below)
+            if largest[k].is_finite() {
+                acc[k] += times_power_of_two(t, scale[k]) as i128;
+            }
         }
     }
     if comm.is_parallel() {
@@ -160,14 +163,22 @@ pub fn order_free_sums<const K: usize>(
                 .sum();
         }
     }
-    std::array::from_fn(|k| {
-        if largest[k].is_finite() {
-            times_power_of_two(acc[k] as f64, -scale[k])
-        } else {
-            // an infinite or NaN term: report it as a plain sum would
-            (0..n).map(|i| term(i)[k]).sum()
+    let mut out: [f64; K] = std::array::from_fn(|k| times_power_of_two(acc[k] as f64, -scale[k]));
+    if largest.iter().any(|l| !l.is_finite()) {
+        // an infinite or NaN term (the same on every rank after the maximum):
+        // report it as a plain sum over every rank would
+        let mut plain = [0.0; K];
+        for i in 0..n {
+            for (p, t) in plain.iter_mut().zip(term(i)) {
+                *p += t;
+            }
         }
-    })
+        comm.sum(&mut plain);
+        for k in (0..K).filter(|&k| !largest[k].is_finite()) {
+            out[k] = plain[k];
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -205,5 +216,9 @@ mod tests {
         assert_eq!(order_free_sums(&Serial, 0, |_| [1.0]), [0.0]);
         assert_eq!(order_free_sums(&Serial, 3, |_| [0.0]), [0.0]);
         assert_eq!(order_free_sums(&Serial, 4, |_| [0.25]), [1.0]);
+        let inf = order_free_sums(&Serial, 3, |i| {
+            [1.0, if i == 1 { f64::INFINITY } else { 2.0 }]
+        });
+        assert_eq!(inf, [3.0, f64::INFINITY]);
     }
 }
