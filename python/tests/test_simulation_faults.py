@@ -120,3 +120,15 @@ def test_a_bad_dt_limit_is_a_value_error_and_harmless():
     assert sim.failure is None
     sim.step()
     assert sim.steps == 1
+
+
+def test_a_step_that_cannot_start_leaves_the_engine_usable():
+    # a bad limit changes nothing, so it is an input error, not a failure part-way through a step
+    from vesph.errors import InputError
+
+    sim = vesph.Simulation.from_problem("sod", resolution=50, threads=1)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="step limit must be > 0"):
+            sim.engine.step(bad)
+    sim.engine.step()
+    assert sim.engine.steps == 1

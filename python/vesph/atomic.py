@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import uuid
 from pathlib import Path
 
 import h5py
@@ -203,7 +204,7 @@ def check_writable(directory) -> Path:
     Raises OutputError naming the directory if either fails: checked before a run
     starts, so that an unwritable --out stops it before the first step."""
     d = Path(directory)
-    probe = d / f".vesph-probe-{os.getpid()}"
+    probe = d / f".vesph-probe-{uuid.uuid4().hex}"   # unique across hosts and ranks sharing the directory
     try:
         d.mkdir(parents=True, exist_ok=True)
         fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

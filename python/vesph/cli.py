@@ -10,17 +10,9 @@ from pathlib import Path
 
 from . import __version__, problems
 from .errors import EXIT_CODES, EngineUnusable, InputError, VesphError
-from .params import SCHEME_KEYS, ParameterError, capped_threads, for_target, load_params, scheme_spec_overrides
+from .params import SCHEME_KEYS, SCHEMES, ParameterError, capped_threads, for_target, load_params, scheme_spec_overrides
 
 #: scheme.name -> one line about it, for `vesph list` (README.md's table)
-SCHEME_ABOUT = {
-    "ssph": "standard SPH, Lagrangian with grad-h terms (Z = m)",
-    "disph": "energy-weighted, density-independent SPH (Z = m u); the default",
-    "pa": "pressure-power SPH, y = p^alpha (scheme.alpha; 1 is DISPH, 1/gamma pressure-entropy SPH)",
-    "volume": "the alpha -> 0 limit: sum_j V_j W_ij = 1 solved by SOR or CG every step (Z = V)",
-}
-
-
 def _overrides(args) -> list:
     """The command line's parameter overrides: --set, then --dim, --scheme and --out."""
     overrides = list(args.set or [])
@@ -219,7 +211,7 @@ def cmd_list(args) -> int:
         print(f"  {name:15s} {'/'.join(map(str, dims)) + '-D':9s} {about}")
     print("schemes (--scheme S, or scheme.name):")
     for name in SCHEME_KEYS:
-        print(f"  {name:15s} {SCHEME_ABOUT.get(name, '')}")
+        print(f"  {name:15s} {SCHEMES[name]['summary']}")
     return 0
 
 

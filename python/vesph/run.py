@@ -55,8 +55,9 @@ def _as_array(name: str, a, dtype=np.float64) -> np.ndarray:
         raise ValueError(f"{name} cannot be read as an array of numbers: {e}") from None
 
 
-def make_engine(problem: Problem, params: Params):
-    """Builds the engine for `problem`; raises ValueError naming any bad input."""
+def make_engine(problem: Problem, params: Params, check_positions: bool = True):
+    """Builds the engine for `problem`; raises ValueError naming any bad input. `check_positions=False`
+    skips the duplicate-position check (a sort of every position), for a checkpoint's own particles."""
     d = problem.dim
     if params["scheme.name"] == "volume" and kernel_for(params) in ("cubic", "quintic"):
         warnings.warn(f"the volume scheme with the {kernel_for(params)} B-spline kernel: Σ_j V_j W_ij = 1 can be "
@@ -67,7 +68,8 @@ def make_engine(problem: Problem, params: Params):
     for name, a in (("positions", pos), ("velocities", vel)):
         if a.ndim != 2 or a.shape[1] != d:
             raise ValueError(f"{name} must have shape (N, {d}), got {a.shape}")
-    _check_distinct_positions(pos)
+    if check_positions:
+        _check_distinct_positions(pos)
     h = None if problem.smoothing_lengths is None else _as_array("smoothing lengths", problem.smoothing_lengths)
     engine = _engine_module().Engine(
         d, pos, vel,
@@ -79,9 +81,7 @@ def make_engine(problem: Problem, params: Params):
     )
     if problem.time:
         # a restart from a snapshot: the clock starts at the snapshot's time
-        state = dict(engine.state())
-        state["time"] = float(problem.time)
-        engine.load_state(state)
+        engine.time = float(problem.time)
     return engine
 
 
@@ -496,7 +496,7 @@ def resume_state(out, params: Optional[Params] = None):
                       masses=st["mass"], internal_energies=thermal / st["mass"], box_lo=ck["box_lo"],
                       box_hi=ck["box_hi"], periodic=ck["periodic"], gamma=params["hydro.gamma"],
                       smoothing_lengths=st["h"], exact=exact)
-    engine = make_engine(problem, params)
+    engine = make_engine(problem, params, check_positions=False)
     engine.load_state(st)
     first = ck["next_snapshot"]
     if (params["time.end"], params["output.snapshots"]) != (old["time.end"], old["output.snapshots"]):

@@ -470,15 +470,21 @@ class Simulation:
                 took, done = time.perf_counter() - clock, self.steps - before
                 if done:
                     pace = int(min(max(1, pace * 4), max(1, CHUNK_SECONDS * done / max(took, 1e-9))))
-                if sigint.caught:
+                caught = sigint.caught
+                if getattr(self.engine, "ranks", 1) > 1:
+                    # the ranks agree on both, so that their calls end at the same steps and all of
+                    # them stop together (every rank is at the same step here, so this lines up)
+                    w = self.engine.gather_words(np.array([float(caught), float(pace)])).reshape(-1, 2)
+                    caught, pace = bool(w[:, 0].max() > 0), int(w[:, 1].min())
+                if caught:
                     raise KeyboardInterrupt(f"Simulation.run() stopped by SIGINT at step {self.steps}, "
                                             f"t = {self.time:g}; the state is that of a completed step, "
                                             "run() goes on from it")
                 due = self.time >= until or (every is not None and self.steps - last_callback >= every) or \
                     (interval is not None and self.time >= target)
-                if callback is not None and due:
+                if due:
                     last_callback = self.steps
-                    if callback(self) is False:
+                    if callback is not None and callback(self) is False:
                         return self
         return self
 

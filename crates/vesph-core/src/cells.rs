@@ -53,7 +53,8 @@ impl<const D: usize> CellFrame<D> {
     }
 }
 
-/// The lower and upper corners of the box around `points` (zeros when empty).
+/// The lower and upper corners of the box around `points` (+inf and -inf when
+/// empty, so that an empty rank moves no maximum or minimum over ranks).
 pub fn bounds<const D: usize>(points: &[Vector<D>]) -> (Vector<D>, Vector<D>) {
     let mut lo = [f64::INFINITY; D];
     let mut hi = [f64::NEG_INFINITY; D];
@@ -62,9 +63,6 @@ pub fn bounds<const D: usize>(points: &[Vector<D>]) -> (Vector<D>, Vector<D>) {
             lo[k] = lo[k].min(x[k]);
             hi[k] = hi[k].max(x[k]);
         }
-    }
-    if points.is_empty() {
-        return ([0.0; D], [0.0; D]);
     }
     (lo, hi)
 }

@@ -119,7 +119,12 @@ pub fn order_free_sums<const K: usize>(
     let mut largest = [0.0f64; K];
     for i in 0..n {
         for (l, t) in largest.iter_mut().zip(term(i)) {
-            *l = l.max(t.abs());
+            // a NaN term must not vanish into the maximum: it makes the quantity non-finite
+            *l = if t.is_finite() {
+                l.max(t.abs())
+            } else {
+                f64::INFINITY
+            };
         }
     }
     comm.max(&mut largest);
@@ -220,5 +225,7 @@ mod tests {
             [1.0, if i == 1 { f64::INFINITY } else { 2.0 }]
         });
         assert_eq!(inf, [3.0, f64::INFINITY]);
+        let nan = order_free_sums(&Serial, 3, |i| [if i == 2 { f64::NAN } else { 1.0 }]);
+        assert!(nan[0].is_nan());
     }
 }

@@ -50,7 +50,9 @@ impl<const D: usize> Default for ForceResult<D> {
 }
 
 /// A pair law: the pressure part of a pair interaction, the one thing a
-/// scheme says about its forces.
+/// scheme says about its forces. It may read any particle field except the
+/// force pass's own outputs (acceleration, heating, viscous heating,
+/// `div_v_volume`, signal velocity), which the pass writes meanwhile.
 ///
 /// With gi = W'(r, h_i)/r and gj = W'(r, h_j)/r (so ∇_i W(r, h) = g dx),
 /// `force` is c with m_i dv_i/dt ∋ -c dx, and `heat` is e with dU_i/dt ∋ e v_ij·dx.

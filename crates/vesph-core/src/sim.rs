@@ -663,8 +663,21 @@ impl<const D: usize> Simulation<D> {
                 message: format!("the simulation cannot go on: {why}"),
             });
         }
+        // a step that cannot start changes nothing: an error, but no failure
+        if !(dt_limit > 0.0) {
+            return Err(Error::invalid(format!(
+                "the step limit must be > 0, got {dt_limit}"
+            )));
+        }
+        let dt = self.dt_next.min(dt_limit);
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::nonphysical(format!(
+                "time step is {dt} at step {}",
+                self.steps
+            )));
+        }
         let (steps, time) = (self.steps, self.time);
-        self.take_step(dt_limit).inspect_err(|e| {
+        self.take_step(dt).inspect_err(|e| {
             self.failure = Some(format!(
                 "step {} failed and left the particles part-way through it ({steps} steps completed, \
                  t = {time}): {}",
@@ -681,15 +694,8 @@ impl<const D: usize> Simulation<D> {
         self.failure.as_deref()
     }
 
-    /// [`Self::step`] without the bookkeeping of failures.
-    fn take_step(&mut self, dt_limit: f64) -> Result<f64> {
-        let dt = self.dt_next.min(dt_limit);
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::nonphysical(format!(
-                "time step is {dt} at step {}",
-                self.steps
-            )));
-        }
+    /// [`Self::step`] of length `dt` without the bookkeeping of failures.
+    fn take_step(&mut self, dt: f64) -> Result<f64> {
         self.maybe_resort();
         if self.config.individual_steps {
             self.cycle(dt)

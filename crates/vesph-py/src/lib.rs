@@ -299,6 +299,16 @@ impl Engine {
         dispatch!(&self.inner, s => s.time)
     }
 
+    /// Sets the clock (a restart from a snapshot starts at the snapshot's time).
+    #[setter]
+    fn set_time(&mut self, t: f64) -> PyResult<()> {
+        if !t.is_finite() {
+            return Err(to_py(Error::invalid(format!("the time must be finite, got {t}"))));
+        }
+        dispatch!(&mut self.inner, s => s.time = t);
+        Ok(())
+    }
+
     #[getter]
     fn steps(&self) -> u64 {
         dispatch!(&self.inner, s => s.steps)

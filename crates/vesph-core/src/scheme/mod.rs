@@ -113,12 +113,14 @@ impl<const D: usize> VolumePass<'_, D> {
             Err(_) => v[0] = 1.0,
         }
         comm.max(&mut v);
+        // as within a rank (smoothing::merge), a request for wider ghosts comes
+        // first: the rebuilt layer may cure the other failures
         match outcome {
+            _ if v[1] > 0.0 => Err(Error::ghosts_too_narrow(v[2])),
             Err(e) if e.wanted_reach().is_none() => Err(e),
             _ if v[0] > 0.0 => Err(Error::solver(
                 "the smoothing-length solve failed on another rank (see its message)",
             )),
-            _ if v[1] > 0.0 => Err(Error::ghosts_too_narrow(v[2])),
             Ok(mut r) => {
                 r.max_support = v[3];
                 Ok(r)
