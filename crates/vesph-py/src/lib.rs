@@ -303,7 +303,9 @@ impl Engine {
     #[setter]
     fn set_time(&mut self, t: f64) -> PyResult<()> {
         if !t.is_finite() {
-            return Err(to_py(Error::invalid(format!("the time must be finite, got {t}"))));
+            return Err(to_py(Error::invalid(format!(
+                "the time must be finite, got {t}"
+            ))));
         }
         dispatch!(&mut self.inner, s => s.time = t);
         Ok(())
