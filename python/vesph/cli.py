@@ -340,9 +340,7 @@ def _failure(e: BaseException):
     """(exit status, one-line message) for an exception; (None, None) for a bug (a traceback)."""
     from .errors import MaxStepsReached, OutputError, RunFailed
 
-    signame = getattr(e, "signame", None)
-    if signame is None and type(e).__name__ == "RunInterrupted":
-        signame = str(e).split(" ", 1)[0]
+    signame = getattr(e, "signame", None)   # RunInterrupted
     if signame is not None:
         return (143 if signame == "SIGTERM" else 130), f"vesph: stopped by {e}"
     if isinstance(e, InputError) or (isinstance(e, ValueError) and not isinstance(e, VesphError)):

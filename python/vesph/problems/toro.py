@@ -108,12 +108,8 @@ def half_length(test: int, gamma: float = GAMMA) -> float:
     through the other (the distance 2 L - WINDOW)."""
     t = toro_test(test)
     reach = MARGIN * t.t_end
-    central = RiemannProblem(t.left, t.right, gamma)
-    try:  # the seam: the right state on the left of it
-        seam_speed = _fastest(*RiemannProblem(t.right, t.left, gamma).wave_speeds())
-    except ValueError:  # it opens a vacuum: the rarefaction heads lead (as tube_metrics.seam_time)
-        seam_speed = _fastest(t.right.v - central.aR, t.left.v + central.aL)
-    central_speed = _fastest(*central.wave_speeds())
+    seam_speed = _fastest(*tube_metrics.seam_speeds(t.left, t.right, gamma))
+    central_speed = _fastest(*RiemannProblem(t.left, t.right, gamma).wave_speeds())
     need = max(1.0, WINDOW + reach * seam_speed, 0.5 * (WINDOW + reach * central_speed))
     return LENGTH_STEP * math.ceil(need / LENGTH_STEP - 1e-9)
 

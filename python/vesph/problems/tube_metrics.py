@@ -18,6 +18,16 @@ def _riemann(problem) -> RiemannProblem:
     return rp
 
 
+def seam_speeds(left, right, gamma) -> tuple:
+    """(slowest, fastest) wave speeds of the periodic seam of a tube with states `left` | `right`:
+    the mirrored Riemann problem, the right state on the left of it."""
+    try:
+        return RiemannProblem(right, left, gamma).wave_speeds()
+    except ValueError:  # the seam opens a vacuum: two rarefactions, whose heads lead
+        central = RiemannProblem(left, right, gamma)
+        return right.v - central.aR, left.v + central.aL
+
+
 def seam_time(problem) -> float:
     """When waves from the periodic tube's second interface reach the window |x| < problem.window.
 
@@ -29,10 +39,7 @@ def seam_time(problem) -> float:
     rp = problem.info.get("riemann") if problem.info else None
     if rp is None or not bool(np.asarray(problem.periodic).reshape(-1)[0]):
         return math.inf
-    try:
-        slow, fast = RiemannProblem(rp.right, rp.left, rp.gamma).wave_speeds()
-    except ValueError:  # the seam opens a vacuum: two rarefactions, whose heads lead
-        slow, fast = rp.right.v - rp.aR, rp.left.v + rp.aL
+    slow, fast = seam_speeds(rp.left, rp.right, rp.gamma)
     lo, hi, w = float(problem.box_lo[0]), float(problem.box_hi[0]), float(problem.window)
     t = math.inf
     if slow < 0:

@@ -211,6 +211,17 @@ mod tests {
     }
 
     #[test]
+    fn hydro_kernel_accepts_auto_and_every_kernel() {
+        let key = Config::KEYS.iter().find(|k| k.name == "hydro.kernel").unwrap();
+        let mut names = vec!["auto"];
+        names.extend(KernelKind::ALL.iter().map(|k| k.name()));
+        match key.rule {
+            Rule::OneOf(words) => assert_eq!(words, &names[..]),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
     fn scheme_name_accepts_exactly_the_catalogued_schemes() {
         let key = Config::KEYS
             .iter()
