@@ -212,7 +212,10 @@ mod tests {
 
     #[test]
     fn hydro_kernel_accepts_auto_and_every_kernel() {
-        let key = Config::KEYS.iter().find(|k| k.name == "hydro.kernel").unwrap();
+        let key = Config::KEYS
+            .iter()
+            .find(|k| k.name == "hydro.kernel")
+            .unwrap();
         let mut names = vec!["auto"];
         names.extend(KernelKind::ALL.iter().map(|k| k.name()));
         match key.rule {
