@@ -208,12 +208,19 @@ def test_overwrite_deletes_nothing_when_the_first_snapshot_cannot_be_written(tmp
 # ------------------------------------------------------------------ item 4: a truncated newest checkpoint
 
 
-def test_a_truncated_newest_checkpoint_falls_back_to_the_previous_one_with_a_warning(tmp_path):
+def whole_and_cut_runs(tmp_path):
+    """A finished sod run with checkpoints every 20 steps, and the same run stopped by
+    time.max_steps at step 45 (checkpoints at 40 and 45)."""
     args = ["run", "sod", *SMALL, "--checkpoint-every", "20"]
     whole = tmp_path / "whole"
     assert vesph(*args, "--out", whole).returncode == 0
     out = tmp_path / "cut"
     assert vesph(*args, "--out", out, "--set", "time.max_steps=45").returncode == 3
+    return whole, out
+
+
+def test_a_truncated_newest_checkpoint_falls_back_to_the_previous_one_with_a_warning(tmp_path):
+    whole, out = whole_and_cut_runs(tmp_path)
     old, newest = sorted((out / "checkpoints").glob("checkpoint_*.hdf5"))
     assert newest.name == "checkpoint_0000000045.hdf5"
     with open(newest, "r+b") as f:
@@ -232,11 +239,7 @@ def test_a_truncated_newest_checkpoint_falls_back_to_the_previous_one_with_a_war
 
 
 def test_resume_accepts_a_checkpoint_file(tmp_path):
-    args = ["run", "sod", *SMALL, "--checkpoint-every", "20"]
-    whole = tmp_path / "whole"
-    assert vesph(*args, "--out", whole).returncode == 0
-    out = tmp_path / "cut"
-    assert vesph(*args, "--out", out, "--set", "time.max_steps=45").returncode == 3
+    whole, out = whole_and_cut_runs(tmp_path)
     first = sorted((out / "checkpoints").glob("checkpoint_*.hdf5"))[0]
     assert first.name == "checkpoint_0000000040.hdf5"
     r = vesph("run", "--resume", first, "--quiet", "--set", "time.max_steps=1000")

@@ -210,31 +210,25 @@ mod tests {
         (k.to_string(), v)
     }
 
-    #[test]
-    fn hydro_kernel_accepts_auto_and_every_kernel() {
-        let key = Config::KEYS
-            .iter()
-            .find(|k| k.name == "hydro.kernel")
-            .unwrap();
-        let mut names = vec!["auto"];
-        names.extend(KernelKind::ALL.iter().map(|k| k.name()));
-        match key.rule {
-            Rule::OneOf(words) => assert_eq!(words, &names[..]),
-            other => panic!("{other:?}"),
+    /// The words engine key `name` accepts.
+    fn choices(name: &str) -> &'static [&'static str] {
+        match Config::KEYS.iter().find(|k| k.name == name).map(|k| k.rule) {
+            Some(Rule::OneOf(words)) => words,
+            other => panic!("{name}: {other:?}"),
         }
     }
 
     #[test]
+    fn hydro_kernel_accepts_auto_and_every_kernel() {
+        let mut names = vec!["auto"];
+        names.extend(KernelKind::ALL.iter().map(|k| k.name()));
+        assert_eq!(choices("hydro.kernel"), &names[..]);
+    }
+
+    #[test]
     fn scheme_name_accepts_exactly_the_catalogued_schemes() {
-        let key = Config::KEYS
-            .iter()
-            .find(|k| k.name == "scheme.name")
-            .unwrap();
         let names: Vec<&str> = crate::scheme::SCHEMES.iter().map(|s| s.name).collect();
-        match key.rule {
-            Rule::OneOf(words) => assert_eq!(words, &names[..]),
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(choices("scheme.name"), &names[..]);
         for s in crate::scheme::SCHEMES {
             assert_eq!(SchemeChoice::from_name(s.name).unwrap().info().name, s.name);
         }
