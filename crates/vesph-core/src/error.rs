@@ -12,8 +12,6 @@ pub enum ErrorKind {
     SolverFailed,
     /// a particle's state became non-finite or non-positive during the run
     NonPhysical,
-    /// an earlier step failed part-way, so the simulation refuses to go on
-    Unusable,
     /// internal: a support radius outgrew the ghost layer, which must be rebuilt
     /// to cover at least `wanted`
     GhostsTooNarrow {

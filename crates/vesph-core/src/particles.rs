@@ -238,6 +238,15 @@ macro_rules! particle_fields {
                 }
             }
 
+            /// Makes every field a copy of `other`'s, reusing this one's
+            /// storage (no allocation once it has held as many entries).
+            pub fn copy_from(&mut self, other: &Self) {
+                self.n_owned = other.n_owned;
+                $( self.$sf.clone_from(&other.$sf); )*
+                $( self.$cf.clone_from(&other.$cf); )*
+                $( self.$of.clone_from(&other.$of); )*
+            }
+
             /// Replaces the field called `name` by `column`; gives the column
             /// back when there is no such field or it holds another type.
             fn replace_field(

@@ -233,9 +233,23 @@ pub struct Simulation<const D: usize> {
     pub step_log: Vec<StepRecord<D>>,
     /// time and work per pass since the last reset
     pub timings: PassTimings,
-    /// why a step failed part-way: the state is then half-updated, and every
-    /// later step is refused (`steps` and `time` stay at the last completed step)
-    failure: Option<String>,
+    /// the state before the step in progress, put back if the step fails
+    restore_point: RestorePoint<D>,
+}
+
+/// What a step changes, saved before it starts so that a failed step changes
+/// nothing. The particles are copied into storage kept between steps.
+#[derive(Default)]
+struct RestorePoint<const D: usize> {
+    parts: Particles<D>,
+    time: f64,
+    steps: u64,
+    dt_next: f64,
+    last_volume_report: VolumeReport,
+    scheme_state: Vec<f64>,
+    active: Vec<u32>,
+    is_active: Vec<bool>,
+    all_active: bool,
 }
 
 /// Of a whole (every-rank) set of owned particles, with no ghosts: keeps this
@@ -303,7 +317,7 @@ impl<const D: usize> Simulation<D> {
             last_volume_report: VolumeReport::default(),
             step_log: Vec::new(),
             timings: PassTimings::default(),
-            failure: None,
+            restore_point: RestorePoint::default(),
         };
         sim.activate_all();
         sim.compute_derivatives(false)
@@ -653,17 +667,13 @@ impl<const D: usize> Simulation<D> {
     /// step taken. With individual steps this is one cycle: from one
     /// synchronisation point to the next, through every time bin.
     ///
-    /// A step that fails leaves the particles part-way through it: `steps` and
-    /// `time` still count the completed steps only, and every later call is
-    /// refused with [`ErrorKind::Unusable`], naming the failure.
+    /// A step that fails changes nothing: the particles, the clock and the
+    /// scheme's state are put back as they were before it (every rank fails
+    /// the same step, since every pass agrees on its outcome), so the state
+    /// can still be read, written to a checkpoint, or stepped again with
+    /// other settings.
     pub fn step(&mut self, dt_limit: f64) -> Result<f64> {
-        if let Some(why) = &self.failure {
-            return Err(Error {
-                kind: ErrorKind::Unusable,
-                message: format!("the simulation cannot go on: {why}"),
-            });
-        }
-        // a step that cannot start changes nothing: an error, but no failure
+        // a step that cannot start changes nothing
         if !(dt_limit > 0.0) {
             return Err(Error::invalid(format!(
                 "the step limit must be > 0, got {dt_limit}"
@@ -676,32 +686,38 @@ impl<const D: usize> Simulation<D> {
                 self.steps
             )));
         }
-        let (steps, time) = (self.steps, self.time);
-        self.take_step(dt).inspect_err(|e| {
-            self.failure = Some(format!(
-                "step {} failed and left the particles part-way through it ({steps} steps completed, \
-                 t = {time}): {}",
-                steps + 1,
-                e.message
-            ));
-            self.steps = steps;
-            self.time = time;
-        })
-    }
-
-    /// Why a step failed, if one did (see [`Self::step`]).
-    pub fn failure(&self) -> Option<&str> {
-        self.failure.as_deref()
-    }
-
-    /// [`Self::step`] of length `dt` without the bookkeeping of failures.
-    fn take_step(&mut self, dt: f64) -> Result<f64> {
         self.maybe_resort();
-        if self.config.individual_steps {
+        self.save_restore_point();
+        let outcome = if self.config.individual_steps {
             self.cycle(dt)
         } else {
             self.global_step(dt)
-        }
+        };
+        outcome.inspect_err(|_| self.restore())
+    }
+
+    /// Saves what a step changes (see [`RestorePoint`]).
+    fn save_restore_point(&mut self) {
+        let r = &mut self.restore_point;
+        r.parts.copy_from(&self.parts);
+        (r.time, r.steps, r.dt_next) = (self.time, self.steps, self.dt_next);
+        r.last_volume_report = self.last_volume_report;
+        r.scheme_state = self.scheme.state();
+        r.active.clone_from(&self.active);
+        r.is_active.clone_from(&self.is_active);
+        r.all_active = self.all_active;
+    }
+
+    /// Puts back the state [`Self::save_restore_point`] saved.
+    fn restore(&mut self) {
+        let r = &mut self.restore_point;
+        self.parts.copy_from(&r.parts);
+        (self.time, self.steps, self.dt_next) = (r.time, r.steps, r.dt_next);
+        self.last_volume_report = r.last_volume_report;
+        self.scheme.set_state(&r.scheme_state);
+        self.active.clone_from(&r.active);
+        self.is_active.clone_from(&r.is_active);
+        self.all_active = r.all_active;
     }
 
     /// Counts a completed step and logs it.

@@ -22,7 +22,6 @@ fn to_py(e: Error) -> PyErr {
         ErrorKind::InvalidInput => "InputError",
         ErrorKind::SolverFailed => "SolverError",
         ErrorKind::NonPhysical => "NonPhysicalError",
-        ErrorKind::Unusable => "EngineUnusable",
         ErrorKind::GhostsTooNarrow { .. } | ErrorKind::GhostsTooShallow => "RunFailed",
     };
     Python::attach(|py| {

@@ -8,6 +8,7 @@
 
 mod catalogue;
 mod disph;
+mod matrix;
 mod pa;
 mod ssph;
 mod volume;

@@ -16,16 +16,15 @@
 //! with an error naming the particle.
 //!
 //! This folder holds the scheme whole: the scheme and its solvers (here),
-//! the matrix A in compressed rows (`matrix.rs`) and the cell colouring that
-//! lets SOR sweep in parallel (`colour.rs`).
+//! and the cell colouring that lets SOR sweep in parallel (`colour.rs`); the
+//! matrix A in compressed rows (`../matrix.rs`) is shared with `pa`.
 
 mod colour;
-mod matrix;
 
 use rayon::prelude::*;
 
 use self::colour::ColourCells;
-use self::matrix::{Shared, SparseRows};
+use super::matrix::{next_h, number_density_h, Shared, SparseRows};
 use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
@@ -157,15 +156,6 @@ impl VolumeScheme {
         }
     }
 
-    /// `out_i = (A x)_i` for the owned particles.
-    fn product<const D: usize>(&self, pass: &VolumePass<'_, D>, x: &[f64], out: &mut [f64]) {
-        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
-        out[..n].par_iter_mut().enumerate().for_each(|(i, o)| {
-            let (off, diag) = self.rows.row(i, |j| x[ghosts.resolve(j, n)]);
-            *o = off + diag * x[i];
-        });
-    }
-
     /// Conjugate-gradient iterations on A V = 1 from the current V: at least
     /// `sweeps`, then on until the recursive residual max_i |r_i| is below half
     /// the tolerance (the true residual drifts from it by rounding) or `max_sweeps`.
@@ -177,7 +167,8 @@ impl VolumeScheme {
         self.cg_p.resize(pass.parts.len(), 0.0);
         self.cg_ap.resize(n, 0.0);
         let mut ap = std::mem::take(&mut self.cg_ap);
-        self.product(pass, &pass.parts.volume, &mut ap);
+        self.rows
+            .product(pass.ghosts, n, &pass.parts.volume, &mut ap);
         self.cg_ap = ap;
         for i in 0..n {
             self.cg_r[i] = 1.0 - self.cg_ap[i];
@@ -192,7 +183,7 @@ impl VolumeScheme {
             }
             pass.ghosts.copy_field(&mut self.cg_p, n);
             let mut ap = std::mem::take(&mut self.cg_ap);
-            self.product(pass, &self.cg_p, &mut ap);
+            self.rows.product(pass.ghosts, n, &self.cg_p, &mut ap);
             self.cg_ap = ap;
             let pap: f64 = comm.sum_f64((0..n).map(|i| self.cg_p[i] * self.cg_ap[i]).sum());
             let a = rr / pap;
@@ -238,26 +229,6 @@ impl VolumeScheme {
         };
         (ghosts.comm().max_f64(local), worst.1)
     }
-
-    /// The Balsara inputs with the solved volumes: (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i), |∇×v|_i.
-    fn balsara_inputs<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>) {
-        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
-        self.divcurl.resize(n, (0.0, 0.0, 0));
-        let view: &VolumePass<'_, D> = pass;
-        let rows = &self.rows;
-        self.divcurl
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, out)| {
-                *out = rows.divergence_curl(view, i, |j| view.parts.volume[ghosts.resolve(j, n)]);
-            });
-        let p = &mut *pass.parts;
-        for (i, &(div, curl, count)) in self.divcurl.iter().enumerate() {
-            p.balsara_div_v[i] = div;
-            p.curl_v[i] = curl;
-            p.neighbours[i] = count;
-        }
-    }
 }
 
 impl<const D: usize> Scheme<D> for VolumeScheme {
@@ -275,26 +246,18 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
 
     fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let n = pass.parts.n_owned;
-        let gamma_k = pass.kernel.support_ratio();
         let mut report = VolumeReport::default();
-        if !self.started {
-            // h_i = η n_i^(-1/D) from the number density n_i = Σ_j W(r_ij, h_i) (Z = 1).
-            // Not from the solved V: that feeds back (small V -> small h -> large
-            // W_ii -> smaller V) and collapses particles at contact discontinuities.
+        // h_i = η n_i^(-1/D) from the number density n_i = Σ_j W(r_ij, h_i) (F40), not
+        // from the solved V: that feeds back (small V -> small h -> large W_ii ->
+        // smaller V) and collapses particles at contact discontinuities. Later
+        // steps update h once from the number density the last step's matrix
+        // build measured (kept in `smoothed`), instead of a smoothing pass of their own.
+        if self.started && !self.s.constant_h {
             let p = &mut *pass.parts;
-            p.weight[..n].fill(1.0);
-            let r = pass.smooth()?;
-            report.h_iterations = r.max_iterations;
-        } else if !self.s.constant_h {
-            // later steps: one fixed-point update h = η n^(-1/D) from the number
-            // density the last step's matrix build measured (kept in `smoothed`),
-            // instead of a smoothing pass of its own
-            let p = &mut *pass.parts;
-            let eta = pass.settings.eta;
-            for i in 0..n {
-                p.h[i] = eta * p.smoothed[i].powf(-1.0 / D as f64);
-            }
+            next_h::<D>(&mut p.h[..n], &p.smoothed[..n], pass.settings.eta);
         }
+        let (h_iterations, max_support) = number_density_h(pass, !self.started)?;
+        report.h_iterations = h_iterations;
         let p = &mut *pass.parts;
         if self.started {
             p.volume[..n].copy_from_slice(&p.evolved[..n]);
@@ -303,14 +266,6 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
             for i in 0..n {
                 p.volume[i] = 1.0 / p.smoothed[i];
             }
-        }
-        let max_support = pass.ghosts.comm().max_f64(
-            pass.parts.h[..n]
-                .iter()
-                .fold(0.0f64, |a, &h| a.max(gamma_k * h)),
-        );
-        if max_support > pass.reach.0 {
-            return Err(Error::ghosts_too_narrow(max_support));
         }
         report.max_support = max_support;
         pass.ghosts.refresh(pass.parts);
@@ -361,7 +316,7 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         };
         report.solver_iterations = sweeps;
         report.solver_residual = residual;
-        self.balsara_inputs(pass);
+        self.rows.set_balsara_inputs(pass, &mut self.divcurl);
         let p = &mut *pass.parts;
         let bad = (0..n).find(|&i| !(p.volume[i] > 0.0));
         if pass.ghosts.comm().any(bad.is_some()) {

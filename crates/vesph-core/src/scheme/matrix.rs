@@ -1,22 +1,27 @@
-//! The volume scheme's matrix A_ij = ½[W(r_ij, h_i) + W(r_ij, h_j)], built once
-//! per step in compressed rows so that every sweep is a plain sparse product.
+//! The kernel matrix A_ij = ½[W(r_ij, h_i) + W(r_ij, h_j)] (formulations.md (F37)),
+//! built once per step in compressed rows at fixed h, so that every sweep or
+//! product is a plain sparse product: the volume scheme solves A V = 1 with
+//! it, and `pa` smooths y = A Z with it while it solves for Z.
 //!
 //! Columns hold neighbour entries; products read them through
 //! [`crate::ghosts::GhostLayer::resolve`], so a periodic image reads its
-//! particle's current value. Rows `n..` are other ranks' particles that this
-//! rank sweeps (see [`super::colour`]). The same gather yields the
-//! V-independent parts of the Balsara inputs.
+//! particle's current value. Rows `n..` are other ranks' particles that the
+//! volume scheme sweeps (see `volume/colour.rs`). The same gather yields the
+//! number density, for h (F40), and the weight-independent parts of the
+//! Balsara inputs.
 
 use rayon::prelude::*;
 
 use crate::cells::CellGrid;
+use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, sub};
+use crate::ghosts::GhostLayer;
 use crate::particles::Particles;
 use crate::scheme::VolumePass;
 
 /// A pointer shared by threads that write disjoint ranges.
 #[derive(Clone, Copy)]
-pub(super) struct Shared<T>(pub *mut T);
+pub(crate) struct Shared<T>(pub *mut T);
 // SAFETY: users write disjoint entries only (documented at each use).
 unsafe impl<T> Send for Shared<T> {}
 unsafe impl<T> Sync for Shared<T> {}
@@ -25,7 +30,7 @@ impl<T> Shared<T> {
     /// The pointer. A closure calling this captures the whole `Shared` (which
     /// is `Sync`), where one reading the field `.0` would capture the bare pointer.
     #[inline(always)]
-    pub(super) fn ptr(self) -> *mut T {
+    pub(crate) fn ptr(self) -> *mut T {
         self.0
     }
 }
@@ -189,5 +194,81 @@ impl SparseRows {
             (curl[0] * curl[0] + curl[1] * curl[1] + curl[2] * curl[2]).sqrt(),
             count,
         )
+    }
+}
+
+impl SparseRows {
+    /// `out_i = (A x)_i` for the owned rows; `x` holds every entry, its
+    /// ghosts refreshed by the caller.
+    pub fn product<const D: usize>(
+        &self,
+        ghosts: &GhostLayer<D>,
+        n: usize,
+        x: &[f64],
+        out: &mut [f64],
+    ) {
+        out[..n].par_iter_mut().enumerate().for_each(|(i, o)| {
+            let (off, diag) = self.row(i, |j| x[ghosts.resolve(j, n)]);
+            *o = off + diag * x[i];
+        });
+    }
+
+    /// Sets the Balsara inputs and neighbour counts of the owned particles
+    /// from the volumes in `pass.parts.volume` (ghosts refreshed), with
+    /// `scratch` kept between steps.
+    pub fn set_balsara_inputs<const D: usize>(
+        &self,
+        pass: &mut VolumePass<'_, D>,
+        scratch: &mut Vec<(f64, f64, u32)>,
+    ) {
+        let (ghosts, n) = (pass.ghosts, pass.parts.n_owned);
+        scratch.resize(n, (0.0, 0.0, 0));
+        let view: &VolumePass<'_, D> = pass;
+        scratch.par_iter_mut().enumerate().for_each(|(i, out)| {
+            *out = self.divergence_curl(view, i, |j| view.parts.volume[ghosts.resolve(j, n)]);
+        });
+        let p = &mut *pass.parts;
+        for (i, &(div, curl, count)) in scratch.iter().enumerate() {
+            p.balsara_div_v[i] = div;
+            p.curl_v[i] = curl;
+            p.neighbours[i] = count;
+        }
+    }
+}
+
+/// Smoothing lengths from the number density, h_i = η n_i^(-1/D) with
+/// n_i = Σ_j W(r_ij, h_i) (formulations.md (F40)), for the schemes that solve
+/// their weights at fixed h. The first time (`solve`), h is solved by the
+/// smoothing pass with Z = 1, which leaves n in `smoothed`; afterwards the
+/// scheme updates h once per step from the number density its matrix build
+/// measured ([`next_h`]). Returns the smoothing pass's h iterations and the
+/// largest support, after checking that the ghost layer reaches it.
+pub fn number_density_h<const D: usize>(
+    pass: &mut VolumePass<'_, D>,
+    solve: bool,
+) -> Result<(u32, f64)> {
+    let n = pass.parts.n_owned;
+    let mut h_iterations = 0;
+    if solve {
+        pass.parts.weight[..n].fill(1.0);
+        h_iterations = pass.smooth()?.max_iterations;
+    }
+    let gamma_k = pass.kernel.support_ratio();
+    let max_support = pass.ghosts.comm().max_f64(
+        pass.parts.h[..n]
+            .iter()
+            .fold(0.0f64, |a, &h| a.max(gamma_k * h)),
+    );
+    if max_support > pass.reach.0 {
+        return Err(Error::ghosts_too_narrow(max_support));
+    }
+    Ok((h_iterations, max_support))
+}
+
+/// One fixed-point update h_i = η n_i^(-1/D) (formulations.md (F40)) from the
+/// number densities `n` a matrix build measured.
+pub fn next_h<const D: usize>(h: &mut [f64], number_density: &[f64], eta: f64) {
+    for (h, &n) in h.iter_mut().zip(number_density) {
+        *h = eta * n.powf(-1.0 / D as f64);
     }
 }
