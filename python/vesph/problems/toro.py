@@ -125,7 +125,15 @@ def make(dim: int = 1, resolution: int = 0, gamma: float = GAMMA, test: int = 1)
 
 def metrics(arrays: dict, time: float, problem: Problem) -> dict:
     """L1 errors of rho, v_x and P over |x| < 0.5; where the right wave is a shock (every test but 2),
-    also its position against the exact one, as for strong-shock (tube_metrics.strong_shock_metrics)."""
+    also its position against the exact one, as for strong-shock (tube_metrics.strong_shock_metrics);
+    and for every test the plateaus (tube_metrics.plateau_metrics): the mean rho, v and P of the star
+    regions left and right of the contact (for tests 3 and 5 star_right is the shell between the
+    contact and the shock), each shrunk on both sides by max(20% of its width, 4 particle spacings
+    at its exact density), with their errors against the exact star state and plateau_max_error,
+    the largest of them. Test 2's near-vacuum star regions hold fewer than 3 particles at the
+    default resolution, so its plateau values are NaN."""
     if problem.info["riemann"].star.right_wave == "shock":
         return tube_metrics.strong_shock_metrics(arrays, time, problem)
-    return tube_metrics.tube_l1(arrays, time, problem)
+    out = tube_metrics.tube_l1(arrays, time, problem)
+    out.update(tube_metrics.plateau_metrics(arrays, time, problem))
+    return out
