@@ -1,12 +1,21 @@
 """`vesph validate` on the cheaper cases of the quick suite: every threshold holds,
-the report is written, and a second run reuses the first one's results."""
+the report is written, and a second run reuses the first one's results. The strong-shock and
+explosion cases (issue 13: every scheme, thresholds from the exact solutions) are checked on their
+definitions and on one cheap Riemann case with the schemes that already meet them."""
 
 import io
+import json
+import math
 
+import pytest
+
+from vesph import validate as V
 from vesph.cli import main
 from vesph.validate import SUITE, validate
 
-CHEAP = ["sod-1d", "strong-shock-1d", "contact-1d", "contact-2d", "square-2d", "kh-2d", "gresho-2d", "sedov-2d"]
+CHEAP = ["sod-1d", "contact-1d", "contact-2d", "square-2d", "kh-2d", "gresho-2d"]
+#: the cases of issue 13: every scheme, pa in its default iterate mode, thresholds from physics
+ISSUE_13 = ["strong-shock-1d", *(f"riemann-1d-test{t}" for t in range(1, 6)), "sedov-2d", "sedov-3d", "noh-2d"]
 
 
 def test_quick_thresholds_hold_and_the_report_is_written(tmp_path):
@@ -14,7 +23,7 @@ def test_quick_thresholds_hold_and_the_report_is_written(tmp_path):
     result = validate(tmp_path, quick=True, problem_names=CHEAP, stream=log)
     report = (tmp_path / "report.md").read_text()
     assert result["failed"] == 0, [l for l in report.splitlines() if "FAIL" in l]
-    assert result["passed"] >= 25
+    assert result["passed"] >= 40
     for key in CHEAP:
         assert f"## {key}" in report
         assert (tmp_path / "img" / f"{key}.png").exists()
@@ -31,3 +40,76 @@ def test_quick_thresholds_hold_and_the_report_is_written(tmp_path):
 def test_unknown_problem_is_refused(tmp_path, capsys):
     assert main(["validate", "--quick", "--problems", "sodd", "--out", str(tmp_path)]) == 2
     assert "sodd" in capsys.readouterr().err
+
+
+def case(key):
+    return next(c for c in SUITE if c.key == key)
+
+
+def test_the_issue_13_cases_hold_every_scheme_to_the_same_physical_thresholds():
+    every = ("ssph", "disph", "pa:0.1", "pa:0.2", "pa:0.25", "pa:0.5", "volume")
+    assert {c.key for c in SUITE} >= set(ISSUE_13)
+    for key in ISSUE_13:
+        c = case(key)
+        assert V.case_schemes(c) == every and not c.pa_evolve
+        assert not any("pa" in s and "evolve" in s for s in V.scheme_overrides("pa:0.1", c.pa_evolve))
+        for th in c.thresholds:
+            assert "regression guard" not in th.source and "measured" not in th.source
+            if th.metric == "solver_iterations_median":
+                assert (th.op, th.value, th.schemes) == ("<=", 10, V.PA)
+            else:
+                assert th.schemes == every, (key, th.metric)
+    want = {"sedov-2d": {"abs_shell_shock_radius_error": 0.05, "abs_energy_drift": 1e-3},
+            "sedov-3d": {"abs_shell_shock_radius_error": 0.05, "abs_energy_drift": 1e-3},
+            "noh-2d": {"abs_post_shock_density_error": 0.1, "abs_post_shock_pressure_error": 0.1},
+            **{f"riemann-1d-test{t}": {"plateau_max_error": 0.01} for t in (1, 3, 4)},
+            **{f"riemann-1d-test{t}": {} for t in (2, 5)}}
+    for key, bounds in want.items():
+        c = case(key)
+        assert {th.metric: th.value for th in c.thresholds if th.metric != "solver_iterations_median"} == bounds
+    assert case("sedov-2d").quick == (48,) and 48 in case("sedov-2d").full
+    assert case("sedov-3d").quick == case("sedov-3d").full == (32,)
+    assert case("noh-2d").quick == (50,)
+    assert all(case(f"riemann-1d-test{t}").options == {"test": t} for t in range(1, 6))
+    # the other cases keep pa's evolved Z (for time) and label their measured thresholds
+    for c in SUITE:
+        if c.key not in ISSUE_13:
+            assert c.pa_evolve and V.case_schemes(c) == V.DEFAULT_SCHEMES
+        for th in c.thresholds:
+            assert "expected to pass" not in th.source
+            if "measured" in th.source:
+                assert th.source.startswith("regression guard")
+        assert "expected to pass" not in c.setup
+
+
+def test_a_riemann_case_reports_plateaus_iterations_energy_and_failures(tmp_path, monkeypatch):
+    """Toro's test 1 with ssph passes its plateau threshold; the record holds the energy drift and
+    the median solver iterations, shown in the table; a run that stops (time.max_steps) and an
+    impossible bound are reported as FAILING."""
+    t1 = case("riemann-1d-test1")
+    impossible = V.Threshold("plateau_max_error", "<", 1e-9, ("ssph",), "impossible")
+    stopped = V.Case("riemann", 1, (100,), (100,), name="riemann-stopped", options={"test": 1},
+                     extra=("time.max_steps=3",), schemes=("ssph",), pa_evolve=False)
+    monkeypatch.setattr(V, "SUITE", [t1, V.Case("riemann", 1, (100,), (100,), name="riemann-strict",
+                                                 options={"test": 1}, thresholds=[impossible]), stopped])
+    result = validate(tmp_path, quick=True, schemes=("ssph",), stream=io.StringIO())
+    rec = json.loads((tmp_path / "runs" / "riemann-1d-test1" / "ssph" / "400" / "record.json").read_text())
+    m = rec["metrics"]
+    assert m["plateau_max_error"] < 0.01 and m["plateau_particles"] >= 3
+    assert abs(m["energy_drift"]) < 1e-3 and m["abs_energy_drift"] == abs(m["energy_drift"])
+    assert rec["solver_iterations_median"] == m["solver_iterations_median"] == 0   # ssph has no solver
+    report = (tmp_path / "report.md").read_text()
+    assert "solver iterations/step (median)" in report and "plateau_max_error" in report
+    assert sorted((k, what) for k, _, _, what in result["failing"]) == [
+        ("riemann-stopped", "completes"), ("riemann-strict", "plateau_max_error < 1e-09")]
+    assert result["failed"] == 2 and report.count("**FAILING**") == 2 + 1   # two checks, one run
+    assert "time.max_steps" in report and "FAILING" in (tmp_path / "report.html").read_text()
+    stopped_rec = json.loads((tmp_path / "runs" / "riemann-stopped" / "ssph" / "100" / "record.json").read_text())
+    assert stopped_rec["steps"] == 3 and "error" in stopped_rec
+
+
+def test_thresholds_read_as_bounds():
+    assert V.Threshold("x", "<=", 10, (), "").check(10) and not V.Threshold("x", "<", 10, (), "").check(10)
+    assert not V.Threshold("x", ">", 0, (), "").check(math.nan)
+    assert V.derived({"energy_drift": -2e-4, "a_error": -0.1}) == pytest.approx(
+        {"energy_drift": -2e-4, "abs_energy_drift": 2e-4, "a_error": -0.1, "abs_a_error": 0.1})

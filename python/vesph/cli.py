@@ -147,10 +147,10 @@ def cmd_compare(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .validate import DEFAULT_SCHEMES, validate
+    from .validate import validate
 
-    schemes = tuple(args.schemes.split(",")) if args.schemes else DEFAULT_SCHEMES
-    for spec in schemes:
+    schemes = tuple(args.schemes.split(",")) if args.schemes else None
+    for spec in schemes or ():
         scheme_spec_overrides(spec)
     names = args.problems.split(",") if args.problems else None
     result = validate(args.out, quick=args.quick, schemes=schemes, problem_names=names)
@@ -275,9 +275,12 @@ def main(argv=None) -> int:
     c.add_argument("--out", help="output directory (default compare-PROBLEM)")
     c.set_defaults(func=cmd_compare)
     v = sub.add_parser("validate", help="every scheme on the standard tests, with a report and thresholds")
-    v.add_argument("--quick", action="store_true", help="low resolutions and short times (about 10 minutes)")
-    v.add_argument("--schemes", help="comma-separated schemes, pa:ALPHA for pa (default ssph,disph,pa:0.25,volume)")
-    v.add_argument("--problems", help="comma-separated problems, or PROBLEM-Dd for one dimension (default: all)")
+    v.add_argument("--quick", action="store_true", help="low resolutions and short times")
+    v.add_argument("--schemes", help="comma-separated schemes, pa:ALPHA for pa (default: each case's own: "
+                   "ssph,disph,pa:0.25,volume, and for strong-shock, riemann, sedov and noh every scheme: "
+                   "ssph,disph,pa:0.1,pa:0.2,pa:0.25,pa:0.5,volume)")
+    v.add_argument("--problems", help="comma-separated problems, PROBLEM-Dd for one dimension, or a case's name "
+                   "(riemann-1d-test3) (default: all)")
     v.add_argument("--out", default="validation", help="output directory (default: validation)")
     v.set_defaults(func=cmd_validate)
     b = sub.add_parser("bench", help="time steps of every scheme on a 3-D periodic box")

@@ -34,16 +34,18 @@ DEFAULT_SCHEMES = tuple(f"{n}:{SCHEME_KEYS[n]['alpha'].default:g}" if "alpha" in
 @dataclass
 class Threshold:
     metric: str
-    op: str            # "<" or ">"
+    op: str            # "<", "<=" or ">"
     value: float
     schemes: tuple     # the schemes expected to meet it
     source: str        # where the number comes from
-    resolution: str = "finest"  # "finest" or "all"
+    resolution: str = "finest"  # "finest" or "all": at the case's finest resolution, or at each
 
     def check(self, v: float) -> bool:
         if v is None or not math.isfinite(v):
             return False
-        return v < self.value if self.op == "<" else v > self.value
+        if self.op == "<":
+            return v < self.value
+        return v <= self.value if self.op == "<=" else v > self.value
 
 
 @dataclass
@@ -60,16 +62,82 @@ class Case:
     order_metric: Optional[str] = None   # report the convergence order of this metric
     setup: str = ""
     extra: tuple = ()      # extra --set overrides
+    options: dict = field(default_factory=dict)  # the problem's own keys (problem.KEY), e.g. {"test": 3}
+    name: Optional[str] = None       # the case's key, when problem-Dd is not unique
+    schemes: Optional[tuple] = None  # the schemes it runs unless --schemes is given (None: DEFAULT_SCHEMES)
+    pa_evolve: bool = True           # pa with PA_SETTINGS (evolved Z) rather than its default iterate mode
+    columns: Optional[tuple] = None  # the metrics the report's table shows (None: all)
 
     @property
     def key(self) -> str:
-        return f"{self.problem}-{self.dim}d"
+        return self.name or f"{self.problem}-{self.dim}d"
+
+    def overrides(self) -> list:
+        return [f"problem.{k}={v}" for k, v in self.options.items()] + list(self.extra)
 
 
 ALL = ("ssph", "disph", "pa:0.25", "pa:0.1", "volume")
 DI = ("disph", "pa:0.25", "pa:0.1", "volume")
 CONV = ("ssph", "disph", "pa:0.25", "pa:0.1")
-M = "measured in quick mode, vesph 0.1.0, with a margin"
+#: a threshold that is vesph's own measurement with a margin: it guards against regressions, it is
+#: not a statement about the physics
+M = "regression guard: measured in quick mode, vesph 0.1.0, with a margin"
+
+#: every scheme of issue 13 (the notes suggest 1/10 <= alpha <= 1/5 for pa): the strong-shock
+#: and explosion cases run them all, each held to the same thresholds
+EVERY = ("ssph", "disph", "pa:0.1", "pa:0.2", "pa:0.25", "pa:0.5", "volume")
+PA = tuple(s for s in EVERY if s.startswith("pa:"))
+
+
+def _pa_iterations() -> Threshold:
+    return Threshold("solver_iterations_median", "<=", 10, PA, "issue 13 item 5: pa's cost in its iterate "
+                     "mode, a median of at most 10 iterations per step", "all")
+
+
+#: Toro (2009) table 4.3 / section 6.4 star states, from the exact solver
+TORO = "Toro (2009), exact Riemann solution (star states, ch. 4)"
+#: the columns of the Riemann cases' tables (record.json holds every metric)
+TUBE_COLUMNS = ("l1_rho", "l1_v", "l1_p", "shock_position_error",
+                *(f"plateau_{q}_error_{r}" for r in ("star_left", "star_right") for q in ("rho", "v", "p")),
+                "plateau_particles", "plateau_max_error", "energy_drift")
+
+
+def _riemann_case(test: int) -> Case:
+    from .problems.toro import TESTS
+
+    t = TESTS[test]
+    plateau = test in (1, 3, 4)
+    return Case("riemann", 1, (400,), (400,), name=f"riemann-1d-test{test}", options={"test": test},
+                schemes=EVERY, pa_evolve=False, columns=TUBE_COLUMNS,
+                setup=f"Toro's test {test} ({t.about}): (ρ, v, P) = ({t.left.rho:g}, {t.left.v:g}, {t.left.p:g} | "
+                      f"{t.right.rho:g}, {t.right.v:g}, {t.right.p:g}), γ = 1.4, t = {t.t_end:g}, in the "
+                      "riemann problem's long periodic tube, 400 particles per unit length left (the default); "
+                      "pa iterates y every step (its default). Plateaus: the star regions either side of the "
+                      "contact, shrunk by max(20% of their width, 4 particle spacings)."
+                      + ("" if plateau else {2: " No plateau threshold: the star regions are near vacuum and hold "
+                                              "no particle at this resolution (NaN); every scheme must complete.",
+                                              5: " No plateau threshold (issue 13 asks for tests 1, 3 and 4); the "
+                                              "plateaus are reported, and every scheme must complete."}[test]),
+                thresholds=([Threshold("plateau_max_error", "<", 0.01, EVERY, TORO + "; issue 13 item 2: every "
+                                       "plateau's mean ρ, v and P within 1%")] if plateau else [])
+                + [_pa_iterations()])
+
+
+def _sedov_case(dim: int, quick: tuple, full: tuple) -> Case:
+    xi0 = {2: 1.15379, 3: 1.15167}[dim]
+    return Case("sedov", dim, quick, full, figure="radial", schemes=EVERY, pa_evolve=False,
+                setup=f"E = 1 in ρ0 = 1, P0 = 1e-5, γ = 5/3, {dim}-D, {'48²' if dim == 2 else '32³'} particles "
+                      "(problem.resolution; the 3-D default of vesph run is 16³, too coarse for this); pa "
+                      "iterates y every step (its default). Shell radius: the outer half maximum of the mass "
+                      "density of radial shells one lattice spacing wide (independent of each scheme's density "
+                      "estimate), against the self-similar radius.",
+                thresholds=[Threshold("abs_shell_shock_radius_error", "<", 0.05, EVERY,
+                                      f"Sedov (1959) self-similar radius, ξ0 = {xi0} ({dim}-D, γ = 5/3); issue 13 "
+                                      "item 3", "all"),
+                            Threshold("abs_energy_drift", "<", 1e-3, EVERY, "total energy is conserved (the "
+                                      "Euler equations); issue 13 item 3", "all"),
+                            _pa_iterations()])
+
 
 SUITE = [
     Case("sod", 1, (100, 200, 400), (100, 200, 400, 800), setup="Sod (1, 0, 1 | 0.125, 0, 0.1), γ = 1.4, t = 0.2; "
@@ -80,11 +148,16 @@ SUITE = [
                      Threshold("l1_rho", "<", 0.03, ("volume",), M + " (0.019)")]),
     Case("sod", 3, (16,), (32, 64), figure="tube", setup="The 3-D Sod tube on lattices, cross-section 16 left "
          "spacings, binned along x.", thresholds=[Threshold("l1_rho", "<", 0.07, ALL, M + " (0.043-0.049)")]),
-    Case("strong-shock", 1, (200,), (400, 800), setup="Toro's test 3 (1, 0, 1000 | 1, 0, 0.01), γ = 1.4, "
-         "t = 0.012.", thresholds=[Threshold("l1_rho", "<", 0.2, CONV, M + " (0.06-0.15)"),
-                                   Threshold("l1_rho", "<", 0.6, ("volume",), M + " (0.43)"),
-                                   Threshold("abs_shock_position_error", "<", 0.02, ALL,
-                                             "four particle spacings (0.005)")]),
+    Case("strong-shock", 1, (400,), (400, 800), schemes=EVERY, pa_evolve=False, columns=TUBE_COLUMNS,
+         setup="Toro's test 3 (1, 0, 1000 | 1, 0, 0.01), γ = 1.4, t = 0.012, in the -1 < x < 1 tube (the seam's "
+         "waves reach |x| < 0.5 at t = 0.0134); pa iterates y every step (its default). The plateaus are the "
+         "star regions either side of the contact (star_right: the shell between contact and shock).",
+         thresholds=[Threshold("plateau_max_error", "<", 0.01, EVERY, TORO + ": p* = 460.894, u* = 19.5975, "
+                               "ρ*L = 0.57506, ρ*R = 5.99924; issue 13 item 2", "all"),
+                     Threshold("abs_shock_position_error", "<", 0.02, EVERY, "the exact shock at S t, S = 23.5175 "
+                               "(Toro 2009), to 8 unshocked spacings at 400", "all"),
+                     _pa_iterations()]),
+    *(_riemann_case(test) for test in (1, 2, 3, 4, 5)),
     Case("contact", 1, (100,), (100, 200), end_quick=0.5, figure="tube", setup="A density jump of 4 at "
          "uniform pressure P0 = 1, at rest; metric: the pressure blip max|P - P0|/P0 near the contacts. In 1-D "
          "about 4 neighbours meet a spacing jump of 4, so every scheme keeps a blip.",
@@ -97,41 +170,49 @@ SUITE = [
     Case("square", 2, (32,), (64,), end_quick=1.0, end_full=8.0, figure="map", setup="Saitoh & Makino (2013): "
          "ρ = 4 inside |x|, |y| < 0.25, 1 outside, P = 2.5, γ = 5/3, equal masses; quick mode stops at t = 1. "
          "squareness is 1 for the initial square and 0 for a disc.",
-         thresholds=[Threshold("squareness", ">", 0.5, DI, "Saitoh & Makino 2013: DISPH keeps the square; "
-                               + M + " (0.67-1.02; ssph -0.13)"),
+         thresholds=[Threshold("squareness", ">", 0.5, DI, M + " (0.67-1.02; ssph -0.13); Saitoh & Makino "
+                               "2013: DISPH keeps the square"),
                      Threshold("mach_rms", "<", 0.07, ALL, M + " (0.018-0.048)")]),
     Case("kh", 2, (32, 64), (64, 128), end_quick=1.0, end_full=2.0, figure="series", snapshots=10,
          setup="McNally, Lyra & Passy (2012): ρ = 1 | 2, v_x = ±0.5, ramps of width 0.025, v_y = 0.01 sin 4πx; "
          "M(t) is their mode amplitude.", thresholds=[Threshold("mode_amplitude", ">", 0.02, ALL,
-                                                                 "the seed is 0.01: the mode must grow; "
-                                                                 + M + " (0.032-0.039)")]),
-    Case("sedov", 2, (48,), (64, 128), figure="radial", setup="E = 1 in ρ0 = 1, P0 = 1e-5, γ = 5/3; shock "
-         "radius (outer half maximum of the density) against the self-similar solution. pa and volume are not "
-         "expected to pass: the pressure contrast of 1e6 stalls pa's iteration and drives volumes negative.",
-         thresholds=[Threshold("abs_shock_radius_error", "<", 0.06, ("ssph",), M + " (0.031)"),
-                     Threshold("abs_shock_radius_error", "<", 0.15, ("disph",), M + " (0.103: DISPH lags)")]),
-    Case("sedov", 3, (16,), (32,), figure="radial", setup="E = 1 in ρ0 = 1, γ = 5/3, 3-D, 16³ particles in quick "
-         "mode (too coarse for the half-maximum radius of the DISPH family).",
-         thresholds=[Threshold("abs_shock_radius_error", "<", 0.15, ("ssph",), M + " (0.079)")]),
+                                                                 M + " (0.032-0.039); the seed is 0.01: the "
+                                                                 "mode must grow")]),
+    _sedov_case(2, (48,), (48, 96)),
+    _sedov_case(3, (32,), (32,)),
     Case("gresho", 2, (32, 64), (32, 64, 128), end_quick=0.5, figure="radial", order_metric="vphi_l1",
          setup="The Gresho–Chan vortex, ρ = 1; L1 of v_φ against the steady profile (quick mode: t = 0.5).",
          thresholds=[Threshold("vphi_l1", "<", 0.15, ALL, M + " (0.09-0.12)")]),
-    Case("noh", 2, (50,), (100,), figure="radial", setup="Noh's implosion, v = -r̂, ρ0 = 1, γ = 5/3; "
-         "post-shock density against 16. pa is not expected to pass (its iteration stalls at P0 = 1e-6).",
-         thresholds=[Threshold("abs_post_shock_density_error", "<", 0.1, ("ssph", "disph", "volume"),
-                               M + " (0.046-0.067)")]),
+    Case("noh", 2, (50,), (50, 100), figure="radial", schemes=EVERY, pa_evolve=False,
+         setup="Noh's implosion, v = -r̂, ρ0 = 1, P0 = 1e-6, γ = 5/3, t = 0.6 (shock at r = 0.2), 50 particles "
+         "per unit length (the default); post-shock means over 0.05 < r < 0.8 R_s. pa iterates y every step "
+         "(its default).",
+         thresholds=[Threshold("abs_post_shock_density_error", "<", 0.1, EVERY, "Noh (1987): ρ = 16 behind the "
+                               "shock (2-D, γ = 5/3); issue 13 item 4", "all"),
+                     Threshold("abs_post_shock_pressure_error", "<", 0.1, EVERY, "Noh (1987): P = 16/3 behind the "
+                               "shock; issue 13 item 4", "all"),
+                     _pa_iterations()]),
 ]
 
 
-#: pa evolves Z and re-synchronises it by iteration every 10 steps in the suite: iterating
-#: every step costs 5-10 times more and changes the metrics by less than their spread
+#: pa evolves Z and re-synchronises it by iteration every 10 steps in the cases with pa_evolve (sod,
+#: contact, square, kh, gresho): iterating every step costs 5-10 times more there and changes the
+#: metrics by less than their spread. The strong-shock and explosion cases run pa as it is by default.
 PA_SETTINGS = ("scheme.z_update=evolve", "scheme.resync_every=10")
 
+#: what a record holds; a change makes every earlier record stale (not reused)
+RECORD_FORMAT = 2
 
-def scheme_overrides(spec: str) -> list:
-    """The spec's overrides, with the suite's pa settings."""
+
+def scheme_overrides(spec: str, pa_evolve: bool = True) -> list:
+    """The spec's overrides, with the suite's pa settings where `pa_evolve`."""
     sets = scheme_spec_overrides(spec)
-    return sets + list(PA_SETTINGS) if spec.partition(":")[0] == "pa" else sets
+    return sets + list(PA_SETTINGS) if pa_evolve and spec.partition(":")[0] == "pa" else sets
+
+
+def case_schemes(case: Case, schemes=None) -> tuple:
+    """The schemes `case` runs: `schemes` if given (--schemes), else its own, else DEFAULT_SCHEMES."""
+    return tuple(schemes) if schemes else (case.schemes or DEFAULT_SCHEMES)
 
 
 def _engine_fingerprint() -> str:
@@ -142,26 +223,41 @@ def _engine_fingerprint() -> str:
 
 
 def derived(metrics: dict) -> dict:
-    """Adds absolute errors so that every threshold reads as a bound."""
+    """Adds absolute values of the errors and of the energy drift, so that every threshold reads as a bound."""
     out = dict(metrics)
     for k in list(metrics):
-        if k.endswith("_error"):
+        if k.endswith("_error") or k == "energy_drift":
             out["abs_" + k] = abs(metrics[k])
     return out
 
 
+def solver_iterations(steps_csv: Path) -> list:
+    """The solver_iterations column of a run's steps.csv (the scheme solver's iterations of each
+    step: pa's y iteration, volume's sweeps; 0 for ssph and disph), [] without one."""
+    import csv
+
+    try:
+        with open(steps_csv, newline="") as f:
+            return [float(row["solver_iterations"]) for row in csv.DictReader(f) if row.get("solver_iterations")]
+    except (OSError, KeyError, ValueError):
+        return []
+
+
 def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, progress) -> dict:
-    """Runs (or reuses) one case/scheme/resolution; returns its record."""
+    """Runs (or reuses) one case/scheme/resolution; returns its record: its metrics (with the
+    relative change of the total energy, energy_drift, and solver_iterations_median, the median
+    over its steps of the scheme solver's iterations), or the error that stopped it."""
+    from .errors import VesphError
     from .run import run
 
     sets = [f"problem.dim={case.dim}", f"problem.resolution={resolution}", "output.plot=false",
-            f"output.snapshots={case.snapshots}", *scheme_overrides(scheme), *case.extra]
+            f"output.snapshots={case.snapshots}", *scheme_overrides(scheme, case.pa_evolve), *case.overrides()]
     end = case.end_quick if quick else case.end_full
     if end is not None:
         sets.append(f"time.end={end}")
     params = for_target(problem=case.problem, overrides=sets)
     d = out / "runs" / case.key / scheme.replace(":", "-") / str(resolution)
-    key = hashlib.sha256((params.to_yaml() + _engine_fingerprint()).encode()).hexdigest()
+    key = hashlib.sha256((params.to_yaml() + _engine_fingerprint() + f"record {RECORD_FORMAT}").encode()).hexdigest()
     record_path = d / "record.json"
     if record_path.exists():
         rec = json.loads(record_path.read_text())
@@ -170,23 +266,34 @@ def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, pr
             return rec
     start = wallclock.perf_counter()
     rec = {"key": key, "problem": case.problem, "dim": case.dim, "scheme": scheme, "resolution": resolution}
+    (d / "steps.csv").unlink(missing_ok=True)      # an earlier run's log is no record of this one
     try:
         r = run(params, out_dir=d, quiet=True, plot=False, overwrite=True)  # a case re-run replaces its output
         final = r.arrays
+        metrics = problems.metrics(case.problem, final, r.time, r.problem)
+        metrics["energy_drift"] = float(r.energy_drift)
         rec.update(time=r.time, steps=r.steps, seconds=r.wall_seconds, n=len(final["masses"]),
-                   metrics=derived(problems.metrics(case.problem, final, r.time, r.problem)))
+                   metrics=derived(metrics))
         if case.figure == "series":
             series = []
             for snap in sorted(d.glob("snapshot_*.hdf5")):
                 s = read_snapshot(snap)
                 series.append((s["time"], problems.metrics(case.problem, s, s["time"], r.problem)))
             rec["series"] = [(t, m) for t, m in series]
-    except (RuntimeError, ValueError) as e:
+    except (RuntimeError, ValueError, VesphError) as e:
         rec.update(error=str(e), metrics={}, seconds=wallclock.perf_counter() - start)
+    iterations = solver_iterations(d / "steps.csv")
+    if iterations:
+        rec["solver_iterations_median"] = float(np.median(iterations))
+        rec["solver_iterations_max"] = float(np.max(iterations))
+        if "error" in rec:
+            rec["steps"] = len(iterations)          # the steps completed before the failure
+        else:
+            rec["metrics"]["solver_iterations_median"] = rec["solver_iterations_median"]
     d.mkdir(parents=True, exist_ok=True)
     record_path.write_text(json.dumps(rec, indent=1, default=float))
     progress(f"{case.key} {scheme} {resolution}: {rec.get('seconds', 0):.1f} s"
-             + (f"  FAILED: {rec['error'][:80]}" if "error" in rec else ""))
+             + (f"  FAILING: {rec['error'][:80]}" if "error" in rec else ""))
     return rec
 
 
@@ -222,7 +329,7 @@ def figure(case: Case, records: dict, out: Path) -> Optional[Path]:
         snaps[scheme] = read_snapshot(last)
     any_snap = next(iter(snaps.values()))
     prob = problems.make(case.problem, case.dim, next(iter(finest.values()))[0], float(
-        any_snap["params"].get("hydro.gamma", 5 / 3)))
+        any_snap["params"].get("hydro.gamma", 5 / 3)), **case.options)
     t = any_snap["time"]
     exact = prob.exact
     if exact is None and getattr(prob, "reference", None) is not None:
@@ -279,8 +386,22 @@ def figure(case: Case, records: dict, out: Path) -> Optional[Path]:
     return path
 
 
-def validate(out, quick: bool = True, schemes=DEFAULT_SCHEMES, problem_names=None, stream=sys.stderr) -> dict:
-    """Runs the suite; writes OUT/report.md and OUT/report.html; returns {'passed': n, 'failed': n, ...}."""
+#: the check every run gets: it reaches time.end (the engine raised no error)
+COMPLETES = Threshold("completes", ">", 0.5, (), "the run reaches time.end without an error", "all")
+
+
+def check_value(th: Threshold, rec: dict):
+    """The value `th` is checked on: 1 or 0 for COMPLETES, else the record's metric (None if absent)."""
+    if th is COMPLETES:
+        return 0.0 if "error" in rec else 1.0
+    return rec["metrics"].get(th.metric)
+
+
+def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=sys.stderr) -> dict:
+    """Runs the suite; writes OUT/report.md and OUT/report.html; returns {'passed': n, 'failed': n,
+    'failing': [(case, scheme, resolution, what)], 'report': path}. `schemes` (a list of specs such
+    as 'pa:0.1') replaces every case's own (`case_schemes`). Every run is checked to complete, and
+    each threshold at the case's finest resolution (or at each, for resolution 'all')."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases = [c for c in SUITE if problem_names is None or c.problem in problem_names or c.key in problem_names]
@@ -288,8 +409,8 @@ def validate(out, quick: bool = True, schemes=DEFAULT_SCHEMES, problem_names=Non
         unknown = set(problem_names) - {c.problem for c in SUITE} - {c.key for c in SUITE}
         if unknown:
             raise ValueError(f"unknown problem(s) {', '.join(sorted(unknown))} "
-                             f"(known: {', '.join(sorted({c.problem for c in SUITE}))})")
-    jobs = [(c, s, r) for c in cases for s in schemes for r in (c.quick if quick else c.full)]
+                             f"(known: {', '.join(sorted({c.problem for c in SUITE} | {c.key for c in SUITE}))})")
+    jobs = [(c, s, r) for c in cases for s in case_schemes(c, schemes) for r in (c.quick if quick else c.full)]
     start = wallclock.perf_counter()
     done = [0]
 
@@ -303,35 +424,55 @@ def validate(out, quick: bool = True, schemes=DEFAULT_SCHEMES, problem_names=Non
     results = {c.key: {} for c in cases}
     for c, s, r in jobs:
         results[c.key][(s, r)] = run_one(c, s, r, quick, out, progress)
-    sections, passed, failed = [], 0, 0
+    sections, passed, failed, failing = [], 0, 0, []
     for c in cases:
         recs = results[c.key]
         fig = figure(c, recs, out)
         res_list = c.quick if quick else c.full
         rows = []
         checks = []
-        for s in schemes:
+        run_schemes = case_schemes(c, schemes)
+        for s in run_schemes:
             for r in res_list:
-                rec = recs[(s, r)]
-                rows.append((s, r, rec))
-            for th in c.thresholds:
-                if s not in th.schemes:
+                rows.append((s, r, recs[(s, r)]))
+            for th in [COMPLETES] + list(c.thresholds):
+                if th is not COMPLETES and s not in th.schemes:
                     continue
-                rec = recs[(s, max(res_list))]
-                v = rec["metrics"].get(th.metric)
-                ok = th.check(v)
-                passed += ok
-                failed += not ok
-                checks.append((s, th, v, ok))
+                for r in (res_list if th.resolution == "all" else (max(res_list),)):
+                    rec = recs[(s, r)]
+                    v = check_value(th, rec)
+                    ok = th.check(v)
+                    passed += ok
+                    failed += not ok
+                    checks.append((s, r, th, v, ok))
+                    if not ok:
+                        failing.append((c.key, s, r, threshold_text(th)))
         orders = {}
         if c.order_metric:
-            for s in schemes:
+            for s in run_schemes:
                 orders[s] = convergence_order([recs[(s, r)] for r in res_list], c.order_metric)
         sections.append((c, fig, rows, checks, orders))
-    md = render_markdown(sections, quick, schemes, out, passed, failed, wallclock.perf_counter() - start)
+    md = render_markdown(sections, quick, schemes, out, passed, failed, wallclock.perf_counter() - start, failing)
     (out / "report.md").write_text(md)
-    (out / "report.html").write_text(render_html(sections, quick, schemes, out, passed, failed))
-    return {"passed": passed, "failed": failed, "report": str(out / "report.md")}
+    (out / "report.html").write_text(render_html(sections, quick, schemes, out, passed, failed, failing))
+    return {"passed": passed, "failed": failed, "failing": failing, "report": str(out / "report.md")}
+
+
+def threshold_text(th: Threshold) -> str:
+    return "completes" if th is COMPLETES else f"{th.metric} {th.op} {th.value:g}"
+
+
+def _columns(case: Case, rows) -> list:
+    """The metric columns of a case's table: case.columns, or every metric but the abs_ ones."""
+    have = {k for _, _, rec in rows for k in rec.get("metrics", {})}
+    if case.columns:
+        return [m for m in case.columns if m in have]
+    return sorted(k for k in have if not k.startswith("abs_") and k != "solver_iterations_median")
+
+
+def _pa_mode(case: Case) -> str:
+    return ("pa evolves Z, iterating every 10 steps (" + ", ".join(PA_SETTINGS) + ")" if case.pa_evolve
+            else "pa iterates y every step (its default, z_update=iterate)")
 
 
 def _fmt(v) -> str:
@@ -342,63 +483,78 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def render_markdown(sections, quick, schemes, out, passed, failed, seconds) -> str:
+def render_markdown(sections, quick, schemes, out, passed, failed, seconds, failing=()) -> str:
     lines = ["# vesph validation report", "",
-             f"Mode: {'quick' if quick else 'full'}; schemes: {', '.join(schemes)}; vesph {__version__}.",
+             f"Mode: {'quick' if quick else 'full'}; schemes: "
+             f"{', '.join(schemes) if schemes else 'each case its own (listed in its section)'}; vesph {__version__}.",
              f"Thresholds: {passed} passed, {failed} failed. Produced by `vesph validate"
-             f"{' --quick' if quick else ''} --out DIR` in {seconds:.0f} s.", ""]
+             f"{' --quick' if quick else ''} --out DIR` in {seconds:.0f} s.",
+             "Every run is checked to complete; a source that begins \"regression guard\" is vesph's own "
+             "measurement with a margin, the others come from exact solutions or the literature.", ""]
+    if failing:
+        lines += ["**FAILING:**", ""] + [f"- {k} {s} {r}: {what}" for k, s, r, what in failing] + [""]
     for c, fig, rows, checks, orders in sections:
-        lines += [f"## {c.key}", "", c.setup, ""]
+        run_schemes = list(dict.fromkeys(s for s, _, _ in rows))
+        lines += [f"## {c.key}", "", c.setup, "", f"Schemes: {', '.join(run_schemes)}; {_pa_mode(c)}.", ""]
         if fig:
             lines += [f"![{c.key}]({fig.relative_to(out).as_posix()})", ""]
-        metric_names = sorted({k for _, _, rec in rows for k in rec.get("metrics", {})
-                               if not k.startswith("abs_")})
-        lines.append("| scheme | resolution | N | steps | s | " + " | ".join(metric_names) + " |")
-        lines.append("|---" * (5 + len(metric_names)) + "|")
+        metric_names = _columns(c, rows)
+        lines.append("| scheme | resolution | N | steps | s | solver iterations/step (median) | "
+                     + " | ".join(metric_names) + " |")
+        lines.append("|---" * (6 + len(metric_names)) + "|")
         for s, r, rec in rows:
+            it = _fmt(rec.get("solver_iterations_median"))
             if "error" in rec:
-                lines.append(f"| {s} | {r} | – | – | – | failed: {rec['error'][:120]} |")
+                lines.append(f"| {s} | {r} | – | {rec.get('steps', '–')} | {rec.get('seconds', 0):.1f} | {it} | "
+                             f"**FAILING**: {rec['error'][:160]} |")
                 continue
-            lines.append(f"| {s} | {r} | {rec.get('n')} | {rec.get('steps')} | {rec.get('seconds', 0):.1f} | "
+            lines.append(f"| {s} | {r} | {rec.get('n')} | {rec.get('steps')} | {rec.get('seconds', 0):.1f} | {it} | "
                          + " | ".join(_fmt(rec["metrics"].get(m)) for m in metric_names) + " |")
         if orders:
             lines += ["", f"Convergence order of {c.order_metric} between the two finest resolutions: "
                       + ", ".join(f"{s} {_fmt(o)}" for s, o in orders.items()) + "."]
         if checks:
-            lines += ["", "| scheme | threshold | value | source | result |", "|---|---|---|---|---|"]
-            for s, th, v, ok in checks:
-                lines.append(f"| {s} | {th.metric} {th.op} {th.value:g} | {_fmt(v)} | {th.source} | "
-                             f"{'pass' if ok else '**FAIL**'} |")
+            lines += ["", "| scheme | resolution | threshold | value | source | result |", "|---|---|---|---|---|---|"]
+            for s, r, th, v, ok in checks:
+                lines.append(f"| {s} | {r} | {threshold_text(th)} | {_fmt(v)} | {th.source} | "
+                             f"{'pass' if ok else '**FAILING**'} |")
         lines.append("")
     return "\n".join(lines)
 
 
-def render_html(sections, quick, schemes, out, passed, failed) -> str:
+def render_html(sections, quick, schemes, out, passed, failed, failing=()) -> str:
     e = html.escape
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>vesph validation</title>",
              "<style>body{font-family:sans-serif;max-width:70em;margin:auto}table{border-collapse:collapse}"
              "td,th{border:1px solid #ccc;padding:2px 6px;font-size:90%}.fail{color:#b00;font-weight:bold}</style>",
              "</head><body>", "<h1>vesph validation report</h1>",
-             f"<p>Mode: {'quick' if quick else 'full'}; schemes: {e(', '.join(schemes))}. "
+             f"<p>Mode: {'quick' if quick else 'full'}; schemes: "
+             f"{e(', '.join(schemes)) if schemes else 'each case its own'}. "
              f"Thresholds: {passed} passed, {failed} failed.</p>"]
+    if failing:
+        parts.append("<p class='fail'>FAILING:</p><ul>" + "".join(
+            f"<li>{e(k)} {e(s)} {r}: {e(what)}</li>" for k, s, r, what in failing) + "</ul>")
     for c, fig, rows, checks, orders in sections:
-        parts.append(f"<h2>{e(c.key)}</h2><p>{e(c.setup)}</p>")
+        parts.append(f"<h2>{e(c.key)}</h2><p>{e(c.setup)}</p><p>{e(_pa_mode(c))}.</p>")
         if fig:
             parts.append(f"<img src='{e(fig.relative_to(out).as_posix())}' style='max-width:100%'>")
-        metric_names = sorted({k for _, _, rec in rows for k in rec.get("metrics", {}) if not k.startswith("abs_")})
+        metric_names = _columns(c, rows)
         parts.append("<table><tr><th>scheme</th><th>resolution</th><th>N</th><th>steps</th><th>s</th>"
+                     "<th>solver iterations/step (median)</th>"
                      + "".join(f"<th>{e(m)}</th>" for m in metric_names) + "</tr>")
         for s, r, rec in rows:
-            cells = ([e(rec.get("error", ""))[:120]] if "error" in rec
+            cells = ([f"<span class='fail'>FAILING</span>: {e(rec['error'][:160])}"] if "error" in rec
                      else [_fmt(rec["metrics"].get(m)) for m in metric_names])
             parts.append(f"<tr><td>{e(s)}</td><td>{r}</td><td>{rec.get('n', '')}</td><td>{rec.get('steps', '')}</td>"
-                         f"<td>{rec.get('seconds', 0):.1f}</td>" + "".join(f"<td>{x}</td>" for x in cells) + "</tr>")
+                         f"<td>{rec.get('seconds', 0):.1f}</td><td>{_fmt(rec.get('solver_iterations_median'))}</td>"
+                         + "".join(f"<td>{x}</td>" for x in cells) + "</tr>")
         parts.append("</table>")
         if checks:
-            parts.append("<table><tr><th>scheme</th><th>threshold</th><th>value</th><th>source</th><th>result</th></tr>")
-            for s, th, v, ok in checks:
-                res = "pass" if ok else "<span class='fail'>FAIL</span>"
-                parts.append(f"<tr><td>{e(s)}</td><td>{e(th.metric)} {e(th.op)} {th.value:g}</td><td>{_fmt(v)}</td>"
+            parts.append("<table><tr><th>scheme</th><th>resolution</th><th>threshold</th><th>value</th><th>source</th>"
+                         "<th>result</th></tr>")
+            for s, r, th, v, ok in checks:
+                res = "pass" if ok else "<span class='fail'>FAILING</span>"
+                parts.append(f"<tr><td>{e(s)}</td><td>{r}</td><td>{e(threshold_text(th))}</td><td>{_fmt(v)}</td>"
                              f"<td>{e(th.source)}</td><td>{res}</td></tr>")
             parts.append("</table>")
     parts.append("</body></html>")

@@ -8,7 +8,8 @@ region r < 1.2 R_s still lies inside the box and away from the periodic images' 
 (info["t_max"] is the time at which 1.2 R_s reaches the box's half-width).
 
 Particles: a cell-centred cubic lattice, `resolution` particles per box side (default 48 in 2-D,
-16 in 3-D: quick, coarse defaults; the shock front is only a few spacings wide there), equal masses.
+16 in 3-D: quick, coarse defaults; the shock front is only a few spacings wide there, and in 3-D
+16 is too coarse for the shell radius to within 5%, so `vesph validate` runs 32^3), equal masses.
 The blast energy goes in as internal energy, kernel-weighted: particle i at distance r_i from the
 origin gets E w_i / (m sum_j w_j) on top of the background u, with w the cubic B-spline W(r/r_dep)
 of support radius r_dep = 2 lattice spacings (12 particles in 2-D, 32 in 3-D at even resolutions;
