@@ -288,8 +288,31 @@ class RunInterrupted(Exception):
         self.signame = signame    # the CLI exits 130 for SIGINT, 143 for SIGTERM
 
 
+#: the run loop's engine calls last about this long (at least one step each; see `next_pace`), and
+#: steps.csv is appended after each, so a step log and a progress line are never more than about
+#: PROGRESS_SECONDS old (unless one step alone takes longer)
+CHUNK_SECONDS = 4.0
+#: and take at most this many steps
+MAX_CHUNK = 64
+#: the longest wall time between two progress lines (not on a terminal, where it is 0.5 s)
+PROGRESS_SECONDS = 10.0
+
+
+def next_pace(pace: int, took: float, done: int, seconds: float = CHUNK_SECONDS, cap: int = MAX_CHUNK) -> int:
+    """The steps of the next engine call, from the last one's: `pace` steps asked, `done` taken in
+    `took` seconds. Grows by 4 at most per call (from 1, so a first slow step is seen at once), and
+    is at most as many steps as take `seconds` at the last call's time per step; at least 1, at most
+    `cap`. Under MPI the ranks then agree on the smallest (their measurements differ)."""
+    if done <= 0:
+        return max(1, min(pace, cap))
+    per_step = max(took, 1e-9) / done
+    return int(max(1, min(cap, pace * 4, seconds / per_step)))
+
+
 class Progress:
-    """One status line: simulated time, step, dt, steps per second and time left."""
+    """One status line: simulated time, step, dt, steps per second and time left; on a terminal
+    redrawn at most every 0.5 s, elsewhere a line at least every PROGRESS_SECONDS (the run loop
+    calls it after every engine call, which lasts at most about CHUNK_SECONDS)."""
 
     def __init__(self, t_end: float, quiet: bool):
         self.t_end, self.quiet = t_end, quiet
@@ -308,7 +331,7 @@ class Progress:
             self.t0, self.steps0, self.start, self.last = engine.time, engine.steps, now, now
             if not final:
                 return
-        if not final and now - self.last < (0.5 if self.tty else 30.0):
+        if not final and now - self.last < (0.5 if self.tty else PROGRESS_SECONDS - CHUNK_SECONDS):
             return
         self.last = now
         wall = max(now - self.start, 1e-9)
@@ -576,6 +599,7 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     last_checkpoint = start
     checkpointed = engine.steps if resume is not None else None
     caught = []
+    pace = 1               # steps per engine call (next_pace)
 
     def on_signal(signum, frame):
         caught.append(signal.Signals(signum).name)
@@ -596,9 +620,10 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                                           f"{engine.time:g} (time.end = {t_end:g}): checkpoint written to {path}; "
                                           f"continue with --resume {out} --set time.max_steps=N (N > "
                                           f"{params['time.max_steps']})")
-                # chunks of steps keep checkpoints, signals and progress responsive; the
-                # step sequence is the same as one advance_to(target)
-                chunk = min(remaining, every - engine.steps % every if every else 64, 64)
+                # chunks of steps keep checkpoints, signals, steps.csv and progress responsive
+                # (about CHUNK_SECONDS each); the step sequence is the same as one advance_to(target)
+                chunk = min(remaining, every - engine.steps % every if every else MAX_CHUNK, pace)
+                before, clock = engine.steps, wallclock.perf_counter()
                 try:
                     engine.advance_to(target, chunk)
                 finally:
@@ -606,6 +631,10 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                     log.append(rows)
                     if root:
                         print_log_lines(rows, params["output.log_every"], e0, progress)
+                pace = next_pace(pace, wallclock.perf_counter() - clock, engine.steps - before)
+                if getattr(engine, "ranks", 1) > 1:
+                    # every rank is at the same step: they agree on the next call's length
+                    pace = int(engine.gather_words(np.array([float(pace)])).min())
                 progress.update(engine)
                 reached = engine.time >= target
                 if reached:

@@ -20,6 +20,7 @@ import difflib
 import json
 import math
 import signal
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -32,7 +33,7 @@ from . import problems
 from .errors import EngineUnusable
 from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, for_target, load_params
 from .problems.base import Problem
-from .run import (build_problem, engine_options, make_engine, problem_from_snapshot, restart_params,
+from .run import (build_problem, engine_options, make_engine, next_pace, problem_from_snapshot, restart_params,
                   write_engine_snapshot)
 
 __all__ = ["Simulation", "Particles"]
@@ -469,7 +470,7 @@ class Simulation:
                 self._engine_call(self.engine.advance_to, target, chunk)
                 took, done = time.perf_counter() - clock, self.steps - before
                 if done:
-                    pace = int(min(max(1, pace * 4), max(1, CHUNK_SECONDS * done / max(took, 1e-9))))
+                    pace = next_pace(pace, took, done, CHUNK_SECONDS, cap=sys.maxsize)
                 caught = sigint.caught
                 if getattr(self.engine, "ranks", 1) > 1:
                     # the ranks agree on both, so that their calls end at the same steps and all of
