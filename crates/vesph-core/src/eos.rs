@@ -11,6 +11,9 @@ pub trait EquationOfState: Send + Sync {
     /// The volume V at which a particle of internal energy U = m u has pressure `p`
     /// (the map V = V(p, U) behind Z = f(y, U), formulations.md (F26), notes [29]).
     fn volume_for_pressure(&self, p: f64, energy: f64) -> f64;
+    /// d ln V / d ln p of [`Self::volume_for_pressure`] at fixed U: -1 for the
+    /// ideal gas, -p/(p + γ p∞) for the stiffened gas (pa's Newton Jacobian).
+    fn dlnv_dlnp(&self, p: f64) -> f64;
     /// True for the ideal gas, where Z = (γ-1) U y^(1-1/α) and α = 1 needs no iteration.
     fn is_ideal(&self) -> bool;
     /// The adiabatic index γ.
@@ -38,6 +41,9 @@ impl EquationOfState for IdealGas {
     #[inline]
     fn volume_for_pressure(&self, p: f64, energy: f64) -> f64 {
         (self.gamma - 1.0) * energy / p
+    }
+    fn dlnv_dlnp(&self, _p: f64) -> f64 {
+        -1.0
     }
     fn is_ideal(&self) -> bool {
         true
@@ -74,6 +80,9 @@ impl EquationOfState for StiffenedGas {
     #[inline]
     fn volume_for_pressure(&self, p: f64, energy: f64) -> f64 {
         (self.gamma - 1.0) * energy / (p + self.gamma * self.p_inf)
+    }
+    fn dlnv_dlnp(&self, p: f64) -> f64 {
+        -p / (p + self.gamma * self.p_inf)
     }
     fn is_ideal(&self) -> bool {
         self.p_inf == 0.0

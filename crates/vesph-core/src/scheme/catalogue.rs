@@ -4,7 +4,9 @@
 //! The Python package, the docs and the benchmarks read this list
 //! (`vesph._engine.schemes()`) instead of keeping their own.
 
-use super::{PaSettings, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver, ZUpdate};
+use super::{
+    PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver, ZUpdate,
+};
 use crate::error::{Error, Result};
 use crate::kernel::KernelKind;
 use crate::settings::{Default, Key, Rule, Settings, Value};
@@ -139,10 +141,11 @@ impl Settings for PaSettings {
     const KEYS: &'static [Key] = &[
         Key::new("alpha", Default::Float(0.25), Rule::within(0.0, 1.0), "the exponent alpha of y = p^alpha (formulations.md §3); 1 is DISPH, 1/gamma pressure-entropy SPH"),
         Key::new("z_update", Default::Text("iterate"), Rule::OneOf(&["iterate", "evolve"]), "how Z is updated each step: solved by fixed-point iteration, or evolved in time"),
-        Key::new("tolerance", Default::Float(1e-6), Rule::above(0.0, false), "convergence tolerance of the Z iteration, max|sum Z W / y - 1|; not below about hydro.h_tolerance, which sets its noise floor"),
-        Key::new("max_iterations", Default::Int(200), Rule::above(0.0, false), "maximum number of Z iterations per step; more is an error naming the residual"),
+        Key::new("tolerance", Default::Float(1e-6), Rule::above(0.0, false), "convergence tolerance of the Z solve, max|sum Z W / y - 1|"),
+        Key::new("max_iterations", Default::Int(200), Rule::above(0.0, false), "maximum number of Newton steps or fixed-point iterations per step; more is an error naming the residual"),
+        Key::new("solver", Default::Text("newton"), Rule::OneOf(&["newton", "fixed-point"]), "how Z is solved at fixed h (formulations.md §3): newton, Newton's method in ln y with a conjugate-gradient solve per step; fixed-point, the iteration (F27), (F28) with the update set by scheme.relaxation"),
         Key::new("resync_every", Default::Int(10), Rule::above(0.0, false), "evolve mode: re-synchronise Z by iteration every N steps"),
-        Key::new("relaxation", Default::Text("log"), Rule::OneOf(&["log", "plain"]), "the fixed-point iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] (diverges for alpha < 1/2)"),
+        Key::new("relaxation", Default::Text("log"), Rule::OneOf(&["log", "plain"]), "solver fixed-point: the iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] (diverges for alpha < 1/2)"),
     ];
 
     fn get(&self, name: &str) -> Value {
@@ -161,6 +164,13 @@ impl Settings for PaSettings {
                 ZUpdate::Evolve { resync_every } => Value::Int(resync_every),
                 ZUpdate::Iterate => default_of(Self::KEYS, name),
             },
+            "solver" => Value::Text(
+                match self.solver {
+                    PaSolver::Newton => "newton",
+                    PaSolver::FixedPoint => "fixed-point",
+                }
+                .into(),
+            ),
             "relaxation" => Value::Text(
                 match self.relaxation {
                     Relaxation::Log => "log",
@@ -189,6 +199,12 @@ impl Settings for PaSettings {
             "resync_every" => {
                 if let ZUpdate::Evolve { resync_every } = &mut self.z_update {
                     *resync_every = v.as_u64();
+                }
+            }
+            "solver" => {
+                self.solver = match v.as_text() {
+                    "fixed-point" => PaSolver::FixedPoint,
+                    _ => PaSolver::Newton,
                 }
             }
             "relaxation" => {

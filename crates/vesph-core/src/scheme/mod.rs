@@ -15,7 +15,7 @@ mod volume;
 
 pub use catalogue::{Power, Quantity, SchemeInfo, SCHEMES};
 pub use disph::Disph;
-pub use pa::{PaSettings, PressurePower, Relaxation, ZUpdate};
+pub use pa::{PaSettings, PaSolver, PressurePower, Relaxation, ZUpdate};
 pub use ssph::Ssph;
 pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
 
@@ -56,6 +56,8 @@ pub struct VolumeReport {
     pub solver_iterations: u32,
     /// the solver's final residual (0 for explicit schemes)
     pub solver_residual: f64,
+    /// the sparse products (smoothings at fixed h) the solver took, where it counts them
+    pub solver_products: u32,
     /// largest support radius H found
     pub max_support: f64,
 }

@@ -19,7 +19,9 @@
 //! viscous heating, dZ/dt = Z α (dU/dt)_visc / U; it is evolved without
 //! re-synchronisation.
 
+use super::matrix::{next_h, number_density_h, SparseRows};
 use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
+use crate::comm::{order_free_sums, Comm};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
 use crate::force::ForcePass;
@@ -39,6 +41,15 @@ pub enum ZUpdate {
     },
 }
 
+/// How Z is solved for at fixed h.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PaSolver {
+    /// Newton's method in ln y, each step a conjugate-gradient solve
+    Newton,
+    /// the fixed-point iteration with the update of y given by [`Relaxation`]
+    FixedPoint,
+}
+
 /// The fixed-point iteration's update of y.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Relaxation {
@@ -55,13 +66,13 @@ pub struct PaSettings {
     pub alpha: f64,
     /// how Z is obtained each step
     pub z_update: ZUpdate,
-    /// stop iterating when max_i |Σ_j Z_j W_ij / y_i - 1| is below this; the
-    /// smoothing-length tolerance sets a noise floor near it (1e-6 stalls at
-    /// ~1e-7), so keep this no smaller than `hydro.h_tolerance`
+    /// stop iterating when max_i |Σ_j Z_j W_ij / y_i - 1| is below this
     pub tolerance: f64,
     /// iterations allowed per step; more is an error naming the residual
     pub max_iterations: u32,
-    /// the iteration's update of y
+    /// how Z is solved for
+    pub solver: PaSolver,
+    /// the fixed-point iteration's update of y
     pub relaxation: Relaxation,
 }
 
@@ -73,6 +84,7 @@ impl Default for PaSettings {
             z_update: ZUpdate::Iterate,
             tolerance: f64::NAN,
             max_iterations: 0,
+            solver: PaSolver::Newton,
             relaxation: Relaxation::Log,
         }
         .with_defaults()
@@ -97,16 +109,46 @@ enum Mode {
     Evolve,
 }
 
+/// Newton steps without halving the residual after which the solve counts as stalled.
+const NEWTON_STALL: u32 = 8;
+/// Fixed-point iterations without a 1% gain after which the solve counts as stalled.
+const FIXED_POINT_STALL: u32 = 50;
+/// Conjugate-gradient iterations allowed per Newton step.
+const MAX_CG: u32 = 100;
+/// The largest change of ln y in one Newton step.
+const MAX_LOG_STEP: f64 = 1.0;
+
 /// Pressure-power SPH (`pa`), y = p^α (formulations.md §3): its settings and
-/// the iteration's state between steps.
+/// the solver's state and work arrays, kept between steps (no allocation in a step).
 pub struct PressurePower {
     s: PaSettings,
     started: bool,
     steps_since_sync: u64,
     /// whether the current step's volume pass iterated
     synced: bool,
-    /// the iteration's current y (kept between steps, so no allocation in a step)
-    y_old: Vec<f64>,
+    /// whether h comes from the number density (every mode but DISPH's)
+    number_density_h: bool,
+    eta: f64,
+    /// the kernel matrix at this step's h (formulations.md (F37))
+    rows: SparseRows,
+    /// per owned particle: ln y, Σ_j Z_j W_ij, and b = -d ln Z / d ln y
+    log_y: Vec<f64>,
+    sums: Vec<f64>,
+    gain: Vec<f64>,
+    /// CG work vectors; `cg_p`, `scaled` and `scale` have ghost entries too
+    cg_x: Vec<f64>,
+    cg_r: Vec<f64>,
+    cg_q: Vec<f64>,
+    cg_p: Vec<f64>,
+    scaled: Vec<f64>,
+    scale: Vec<f64>,
+    divcurl: Vec<(f64, f64, u32)>,
+}
+
+/// Σ_i a_i b_i over the owned entries of every rank, the same bits whatever
+/// the split ([`order_free_sums`]).
+fn dot(comm: &dyn Comm, a: &[f64], b: &[f64]) -> f64 {
+    order_free_sums::<1>(comm, a.len(), |i| [a[i] * b[i]])[0]
 }
 
 impl PressurePower {
@@ -117,7 +159,19 @@ impl PressurePower {
             started: false,
             steps_since_sync: 0,
             synced: false,
-            y_old: Vec::new(),
+            number_density_h: false,
+            eta: 0.0,
+            rows: SparseRows::default(),
+            log_y: Vec::new(),
+            sums: Vec::new(),
+            gain: Vec::new(),
+            cg_x: Vec::new(),
+            cg_r: Vec::new(),
+            cg_q: Vec::new(),
+            cg_p: Vec::new(),
+            scaled: Vec::new(),
+            scale: Vec::new(),
+            divcurl: Vec::new(),
         }
     }
 
@@ -145,69 +199,147 @@ impl PressurePower {
         }
     }
 
-    /// The fixed-point iteration (formulations.md (F27), (F28); notes [31], [32]), from
-    /// `smoothed` as the first y.
-    fn iterate<const D: usize>(
+    /// y = A Z into `sums` for the current weights (ghosts refreshed here).
+    fn smooth_weights<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>) {
+        let n = pass.parts.n_owned;
+        pass.ghosts.copy_field(&mut pass.parts.weight, n);
+        self.rows
+            .product(pass.ghosts, n, &pass.parts.weight, &mut self.sums);
+    }
+
+    /// Z_i = y_i V(p = y_i^(1/α), U_i) from `log_y` (formulations.md (F26), (F27);
+    /// notes [29], [31]), and the gain b_i = -d ln Z_i / d ln y_i = -(1 + (1/α) d ln V/d ln p);
+    /// every rank fails together if a weight is not positive and finite.
+    fn weights_from_log_y<const D: usize>(
+        &mut self,
+        pass: &mut VolumePass<'_, D>,
+        it: u32,
+    ) -> Result<()> {
+        let (alpha, eos) = (self.s.alpha, pass.eos);
+        let p = &mut *pass.parts;
+        let mut bad = None;
+        for i in 0..p.n_owned {
+            let y = self.log_y[i].exp();
+            let pressure = (self.log_y[i] / alpha).exp();
+            let z = y * eos.volume_for_pressure(pressure, p.thermal_energy[i]);
+            if !(z.is_finite() && z > 0.0) && bad.is_none() {
+                bad = Some((i, y, z));
+            }
+            p.weight[i] = z;
+            self.gain[i] = -(1.0 + eos.dlnv_dlnp(pressure) / alpha);
+        }
+        if pass.ghosts.comm().any(bad.is_some()) {
+            return Err(match bad {
+                Some((i, y, z)) => Error::solver(format!(
+                    "pa solve: weight Z of particle {} became {z:e} at iteration {it} (y = {y:e}, \
+                     U = {:e}, alpha = {alpha}); {}",
+                    p.id[i],
+                    p.thermal_energy[i],
+                    if self.s.solver == PaSolver::FixedPoint && self.s.relaxation == Relaxation::Plain {
+                        "the plain iteration diverges for alpha < 1/2: use scheme.solver: newton"
+                    } else {
+                        "lower time.cfl so that a step changes y less"
+                    }
+                )),
+                None => Error::solver(format!(
+                    "pa solve: a weight on another rank became non-positive at iteration {it} (see its message)"
+                )),
+            });
+        }
+        Ok(())
+    }
+
+    /// v ↦ v + w∘(A (w∘v)): the Newton Jacobian I + S⁻¹ A diag(Z b) symmetrised by
+    /// D = diag(sqrt(S Z b)) (see [`Self::newton`]); `scale` holds w = sqrt(Z b / S).
+    fn jacobian_product<const D: usize>(&mut self, pass: &VolumePass<'_, D>) {
+        let n = pass.parts.n_owned;
+        for i in 0..n {
+            self.scaled[i] = self.scale[i] * self.cg_p[i];
+        }
+        pass.ghosts.copy_field(&mut self.scaled, n);
+        self.rows
+            .product(pass.ghosts, n, &self.scaled, &mut self.cg_q);
+        for i in 0..n {
+            self.cg_q[i] = self.cg_p[i] + self.scale[i] * self.cg_q[i];
+        }
+    }
+
+    /// Solves J x = rhs (rhs in `cg_r`, x into `cg_x`) by conjugate gradients to
+    /// |r| ≤ `forcing` |rhs|; returns the products taken.
+    fn conjugate_gradients<const D: usize>(
+        &mut self,
+        pass: &VolumePass<'_, D>,
+        forcing: f64,
+    ) -> u32 {
+        let n = pass.parts.n_owned;
+        let comm = pass.ghosts.comm();
+        self.cg_x[..n].fill(0.0);
+        self.cg_p[..n].copy_from_slice(&self.cg_r[..n]);
+        let mut rr = dot(comm, &self.cg_r[..n], &self.cg_r[..n]);
+        let target = forcing * forcing * rr;
+        let mut k = 0;
+        while k < MAX_CG && rr > target && rr > 0.0 {
+            self.jacobian_product(pass);
+            let a = rr / dot(comm, &self.cg_p[..n], &self.cg_q[..n]);
+            for i in 0..n {
+                self.cg_x[i] += a * self.cg_p[i];
+                self.cg_r[i] -= a * self.cg_q[i];
+            }
+            let rr_new = dot(comm, &self.cg_r[..n], &self.cg_r[..n]);
+            let b = rr_new / rr;
+            rr = rr_new;
+            for i in 0..n {
+                self.cg_p[i] = self.cg_r[i] + b * self.cg_p[i];
+            }
+            k += 1;
+        }
+        k
+    }
+
+    /// Solves ln y_i = ln Σ_j Z_j(y_j) W_ij at this step's fixed h, from the
+    /// `log_y` given, to max_i |Σ_j Z_j W_ij / y_i - 1| < tolerance.
+    ///
+    /// Newton (`solver: newton`, formulations.md §3): with F_i = ln y_i - ln S_i,
+    /// S = A Z, the Jacobian is J = I + S⁻¹ A diag(Z b), b = -d ln Z / d ln y
+    /// (1/α - 1 for the ideal gas). It is similar to the symmetric
+    /// I + w A w, w = sqrt(Z b / S), whose eigenvalues lie in [1 + b λ_min, 1/α]
+    /// for the eigenvalues λ of the row-stochastic S⁻¹ A Z: positive definite
+    /// for Wendland kernels, and for the B-splines while b |λ_min| < 1. So each
+    /// Newton step is a conjugate-gradient solve of condition ≈ 1/α. Steps
+    /// change ln y by at most [`MAX_LOG_STEP`]. Where some b ≤ 0 (a stiffened
+    /// gas far below p∞), or with `solver: fixed-point`, the relaxed fixed
+    /// point (F29) is used instead.
+    fn solve<const D: usize>(
         &mut self,
         pass: &mut VolumePass<'_, D>,
         report: &mut VolumeReport,
     ) -> Result<()> {
-        let (alpha, eos) = (self.s.alpha, pass.eos);
+        let alpha = self.s.alpha;
         let n = pass.parts.n_owned;
-        self.y_old.clear();
-        self.y_old.extend_from_slice(&pass.parts.smoothed[..n]);
-        let mut best = (f64::INFINITY, 0u32);
+        let len = pass.parts.len();
+        for v in [
+            &mut self.sums,
+            &mut self.gain,
+            &mut self.cg_x,
+            &mut self.cg_r,
+            &mut self.cg_q,
+        ] {
+            v.resize(n, 0.0);
+        }
+        for v in [&mut self.cg_p, &mut self.scaled, &mut self.scale] {
+            v.resize(len, 0.0);
+        }
         let comm = pass.ghosts.comm();
-        for it in 1..=self.s.max_iterations {
-            let p = &mut *pass.parts;
-            let mut bad = None;
-            for i in 0..n {
-                // Z_i = y_i V(p = y_i^(1/α), U_i)   formulations.md (F26), (F27); notes [29], [31]
-                let y = self.y_old[i];
-                let z = y * eos.volume_for_pressure(y.powf(1.0 / alpha), p.thermal_energy[i]);
-                if !(z.is_finite() && z > 0.0) {
-                    bad = Some((i, y, z));
-                    break;
-                }
-                p.weight[i] = z;
-            }
-            // every rank stops together
-            if comm.any(bad.is_some()) {
-                let Some((i, y, z)) = bad else {
-                    return Err(Error::solver(format!(
-                        "pa iteration diverged at iteration {it} on another rank; use scheme.relaxation: log"
-                    )));
-                };
-                {
-                    return Err(Error::solver(format!(
-                        "pa iteration diverged at iteration {it}: weight Z of particle {} became {z:e} \
-                         (y = {y:e}, alpha = {alpha}, relaxation {:?}); use scheme.relaxation: log",
-                        p.id[i], self.s.relaxation
-                    )));
-                }
-            }
-            // y ← Σ_j Z_j W_ij with h_i = η (Z_i / y_i)^(1/D)   formulations.md (F28), notes [32]
-            let relaxation = self.s.relaxation;
-            let r = pass.smooth().map_err(|e| {
-                if e.wanted_reach().is_some() {
-                    e
-                } else {
-                    e.context(format!("pa iteration {it} (relaxation {relaxation:?})"))
-                }
-            })?;
-            report.h_iterations = report.h_iterations.max(r.max_iterations);
-            report.max_support = r.max_support;
-            let p = &mut *pass.parts;
+        let mut best = (f64::INFINITY, 0u32);
+        let mut products = 0u32;
+        let mut it = 0u32;
+        loop {
+            self.weights_from_log_y(pass, it)?;
+            self.smooth_weights(pass);
+            products += 1;
             let mut residual = 0.0f64;
             for i in 0..n {
-                let (y_old, y_sum) = (self.y_old[i], p.smoothed[i]);
-                residual = residual.max((y_sum / y_old - 1.0).abs());
-                p.volume[i] = p.weight[i] / y_sum;
-                self.y_old[i] = match self.s.relaxation {
-                    // ln y ← (1-α) ln y_old + α ln Σ Z W   (formulations.md (F29))
-                    Relaxation::Log => y_old.powf(1.0 - alpha) * y_sum.powf(alpha),
-                    Relaxation::Plain => y_sum,
-                };
+                residual = residual.max((self.sums[i] / self.log_y[i].exp() - 1.0).abs());
             }
             let residual = comm.max_f64(if residual.is_nan() {
                 f64::INFINITY
@@ -217,28 +349,162 @@ impl PressurePower {
             report.solver_iterations = it;
             report.solver_residual = residual;
             if residual < self.s.tolerance {
-                return Ok(());
-            }
-            if !residual.is_finite() {
                 break;
             }
-            // stalled: no 1% gain on the best residual in 50 iterations
-            if residual < 0.99 * best.0 {
-                best = (residual, it);
-            } else if it - best.1 >= 50 {
+            let newton = self.s.solver == PaSolver::Newton
+                && !comm.any(self.gain[..n].iter().any(|&b| !(b > 0.0)));
+            let stall = if newton {
+                NEWTON_STALL
+            } else {
+                FIXED_POINT_STALL
+            };
+            let gain = if newton { 0.5 } else { 0.99 };
+            if !residual.is_finite() {
                 return Err(Error::solver(format!(
-                    "pa iteration stalled: residual max|Σ Z W / y - 1| = {residual:.3e} has not fallen below \
-                     {:.3e} in 50 iterations (tolerance {:.1e}, alpha = {alpha}); the h tolerance sets a \
-                     floor, and extreme pressure contrasts slow the iteration",
-                    best.0, self.s.tolerance
+                    "pa solve diverged: the residual max|Σ Z W / y - 1| is not finite after {it} iterations \
+                     (alpha = {alpha}, solver {:?}); use scheme.solver: newton",
+                    self.s.solver
                 )));
             }
+            if residual < gain * best.0 {
+                best = (residual, it);
+            } else if it - best.1 >= stall {
+                return Err(Error::solver(format!(
+                    "pa solve stalled: the residual max|Σ Z W / y - 1| = {residual:.3e} has not fallen below \
+                     {:.3e} in {stall} iterations (tolerance {:.1e}, alpha = {alpha}, solver {:?}); set \
+                     scheme.tolerance above {:.1e} to accept this residual, or lower time.cfl",
+                    gain * best.0, self.s.tolerance, self.s.solver, 2.0 * best.0
+                )));
+            }
+            if it >= self.s.max_iterations {
+                return Err(Error::solver(format!(
+                    "pa solve did not converge: residual max|Σ Z W / y - 1| = {residual:.3e} after {it} \
+                     iterations (tolerance {:.1e}, alpha = {alpha}, solver {:?}); raise scheme.max_iterations \
+                     or set scheme.tolerance above {residual:.1e}",
+                    self.s.tolerance, self.s.solver
+                )));
+            }
+            it += 1;
+            if newton {
+                let p = &*pass.parts;
+                for i in 0..n {
+                    let (z, b, sum) = (p.weight[i], self.gain[i], self.sums[i]);
+                    self.scale[i] = (z * b / sum).sqrt();
+                    // D (-F), D = sqrt(S Z b), F = ln y - ln S
+                    self.cg_r[i] = -(sum * z * b).sqrt() * (self.log_y[i] - sum.ln());
+                }
+                pass.ghosts.copy_field(&mut self.scale, n);
+                // inexact Newton: the linear solve is as tight as the residual is small
+                products += self.conjugate_gradients(pass, residual.min(0.1));
+                let p = &*pass.parts;
+                let mut largest = 0.0f64;
+                for i in 0..n {
+                    // δ = D⁻¹ x
+                    self.cg_x[i] /= (self.sums[i] * p.weight[i] * self.gain[i]).sqrt();
+                    largest = largest.max(self.cg_x[i].abs());
+                }
+                let t = (MAX_LOG_STEP / comm.max_f64(largest)).min(1.0);
+                for i in 0..n {
+                    self.log_y[i] += t * self.cg_x[i];
+                }
+            } else {
+                for i in 0..n {
+                    let log_sum = self.sums[i].ln();
+                    self.log_y[i] = match self.s.relaxation {
+                        // ln y ← (1-α) ln y_old + α ln Σ Z W   (formulations.md (F29))
+                        Relaxation::Log => (1.0 - alpha) * self.log_y[i] + alpha * log_sum,
+                        // y ← Σ Z W   (F28), notes [32]
+                        Relaxation::Plain => log_sum,
+                    };
+                }
+            }
         }
-        Err(Error::solver(format!(
-            "pa iteration did not converge: residual max|Σ Z W / y - 1| = {:.3e} after {} iterations \
-             (tolerance {:.1e}, alpha = {}, relaxation {:?}); raise scheme.max_iterations or scheme.tolerance",
-            report.solver_residual, report.solver_iterations, self.s.tolerance, alpha, self.s.relaxation
-        )))
+        report.solver_products = products;
+        Ok(())
+    }
+
+    /// The first guess of y at the first step: the DISPH value y = p^α with
+    /// p from V = (γ-1) U / Σ_j (γ-1) U_j W_ij (formulations.md §3). pa cannot
+    /// hold p ≤ 0 (y = p^α); where the DISPH estimate is not positive (a
+    /// stiffened gas near a contact, say) it starts from 1e-6 of the largest.
+    fn first_guess<const D: usize>(&mut self, pass: &mut VolumePass<'_, D>) -> Result<()> {
+        let n = pass.parts.n_owned;
+        let g1 = pass.eos.gamma() - 1.0;
+        for i in 0..n {
+            pass.parts.weight[i] = g1 * pass.parts.thermal_energy[i];
+        }
+        self.sums.resize(n, 0.0);
+        self.smooth_weights(pass);
+        let p = &mut *pass.parts;
+        let mut p_max = 0.0f64;
+        for i in 0..n {
+            let pressure = pass.eos.pressure(
+                p.mass[i] * self.sums[i] / p.weight[i],
+                p.thermal_energy[i] / p.mass[i],
+            );
+            p.scheme_scratch[i] = pressure;
+            p_max = p_max.max(pressure);
+        }
+        let p_max = pass.ghosts.comm().max_f64(p_max);
+        if !(p_max > 0.0) {
+            return Err(Error::invalid(
+                "pa needs positive pressures, and every initial pressure is <= 0",
+            ));
+        }
+        self.log_y.clear();
+        let alpha = self.s.alpha;
+        self.log_y
+            .extend((0..n).map(|i| alpha * p.scheme_scratch[i].max(1e-6 * p_max).ln()));
+        Ok(())
+    }
+
+    /// Every mode but DISPH's: h from the number density (F40), the kernel
+    /// matrix, then Z solved (or evolved) at that fixed h, y = A Z and V = Z / y.
+    fn fixed_h_volumes<const D: usize>(
+        &mut self,
+        pass: &mut VolumePass<'_, D>,
+        mode: Mode,
+    ) -> Result<VolumeReport> {
+        let mut report = VolumeReport::default();
+        self.number_density_h = true;
+        self.eta = pass.settings.eta;
+        let (h_iterations, max_support) = number_density_h(pass, !self.started)?;
+        report.h_iterations = h_iterations;
+        report.max_support = max_support;
+        pass.ghosts.refresh(pass.parts);
+        self.rows.build(pass, max_support, &[]);
+        let n = pass.parts.n_owned;
+        if mode == Mode::Iterate {
+            if self.started {
+                // warm start from the last step's y
+                self.log_y.clear();
+                self.log_y
+                    .extend(pass.parts.smoothed[..n].iter().map(|y| y.ln()));
+            } else {
+                self.first_guess(pass)?;
+            }
+            self.solve(pass, &mut report)?;
+            self.steps_since_sync = 0;
+            self.synced = true;
+            let p = &mut *pass.parts;
+            p.evolved[..n].copy_from_slice(&p.weight[..n]);
+        } else {
+            let p = &mut *pass.parts;
+            p.weight[..n].copy_from_slice(&p.evolved[..n]);
+            self.sums.resize(n, 0.0);
+            self.smooth_weights(pass);
+        }
+        let p = &mut *pass.parts;
+        for i in 0..n {
+            // y = Σ_j Z_j W_ij and V = Z / y   (F2), (F3); notes [14], [15]
+            p.smoothed[i] = self.sums[i];
+            p.volume[i] = p.weight[i] / self.sums[i];
+            p.grad_h[i] = 1.0;
+        }
+        pass.ghosts.copy_field(&mut pass.parts.volume, n);
+        self.rows.set_balsara_inputs(pass, &mut self.divcurl);
+        self.started = true;
+        Ok(report)
     }
 }
 
@@ -254,61 +520,16 @@ impl<const D: usize> Scheme<D> for PressurePower {
     fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let mode = self.mode(pass.eos);
         self.synced = false;
+        if mode != Mode::Disph {
+            return self.fixed_h_volumes(pass, mode);
+        }
+        // α = 1 with the ideal gas is DISPH itself, Z = (γ-1) U, and takes its h
         let mut report = VolumeReport::default();
+        let g1 = pass.eos.gamma() - 1.0;
         let n = pass.parts.n_owned;
-        match mode {
-            Mode::Disph => {
-                let g1 = pass.eos.gamma() - 1.0;
-                let p = &mut *pass.parts;
-                for i in 0..n {
-                    p.weight[i] = g1 * p.thermal_energy[i];
-                }
-            }
-            Mode::Entropy | Mode::Evolve => {
-                let p = &mut *pass.parts;
-                p.weight[..n].copy_from_slice(&p.evolved[..n]);
-            }
-            Mode::Iterate => {
-                if !self.started {
-                    // start from the DISPH value y = p^α with p = (γ-1) Σ U W   (formulations.md §3)
-                    let g1 = pass.eos.gamma() - 1.0;
-                    let p = &mut *pass.parts;
-                    for i in 0..n {
-                        p.weight[i] = g1 * p.thermal_energy[i];
-                    }
-                    let r = pass.smooth()?;
-                    report.h_iterations = r.max_iterations;
-                    // pa cannot hold p <= 0 (y = p^α); where the DISPH estimate is not
-                    // positive (a stiffened gas near a contact, say) start from a small
-                    // positive pressure instead: the iteration then finds its fixed point
-                    let p = &mut *pass.parts;
-                    let mut p_max = 0.0f64;
-                    for i in 0..n {
-                        let pressure = pass.eos.pressure(
-                            p.mass[i] * p.smoothed[i] / p.weight[i],
-                            p.thermal_energy[i] / p.mass[i],
-                        );
-                        p.scheme_scratch[i] = pressure;
-                        p_max = p_max.max(pressure);
-                    }
-                    let p_max = pass.ghosts.comm().max_f64(p_max);
-                    if !(p_max > 0.0) {
-                        return Err(Error::invalid(
-                            "pa needs positive pressures, and every initial pressure is <= 0",
-                        ));
-                    }
-                    for i in 0..n {
-                        p.smoothed[i] = p.scheme_scratch[i].max(1e-6 * p_max).powf(self.s.alpha);
-                    }
-                }
-                self.iterate(pass, &mut report)?;
-                self.steps_since_sync = 0;
-                self.synced = true;
-                let p = &mut *pass.parts;
-                p.evolved[..n].copy_from_slice(&p.weight[..n]);
-                self.started = true;
-                return Ok(report);
-            }
+        let p = &mut *pass.parts;
+        for i in 0..n {
+            p.weight[i] = g1 * p.thermal_energy[i];
         }
         let r = pass.smooth()?;
         report.h_iterations = r.max_iterations;
@@ -355,10 +576,16 @@ impl<const D: usize> Scheme<D> for PressurePower {
     }
 
     fn end_step(&mut self, parts: &mut Particles<D>) {
+        let n = parts.n_owned;
         if std::mem::take(&mut self.synced) {
             // this step iterated: its Z is the state the next steps evolve
-            let n = parts.n_owned;
             parts.evolved[..n].copy_from_slice(&parts.weight[..n]);
+        }
+        if self.number_density_h {
+            // the next step's h from the number density this step's matrix measured (F40);
+            // h from these volumes instead (F9), lagged so, is unstable: measured on the
+            // 1-D contact of tests/schemes.rs, the pressure error grew from 0.24 to 2.8 by t = 0.3
+            next_h::<D>(&mut parts.h[..n], &self.rows.number_density[..n], self.eta);
         }
         self.steps_since_sync += 1;
     }
