@@ -17,7 +17,7 @@ import numpy as np
 from . import problems
 from .analysis import profile_l1, tube_fields
 from .atomic import append_text, write_text
-from .errors import InputError, MaxStepsReached
+from .errors import InputError, MaxStepsReached, RunFailed
 from .params import Params, capped_threads, scheme_info
 from .problems.base import Problem
 from .snapshot import read_snapshot, snapshot_path, write_distributed_snapshot, write_snapshot
@@ -456,8 +456,13 @@ def remove_earlier_outputs(earlier: dict) -> None:
 
 # ------------------------------------------------------------------ resuming
 
-#: what a resumed run may change: where and how often it writes, how far and on how many threads it runs
-RESUME_CHANGEABLE = ("output.*", "time.end", "time.max_steps", "run.threads")
+#: the solvers' tolerances and iteration limits: a resumed run may change them (they decide whether
+#: and how closely the iterations converge, not what the equations are), so that a run stopped by
+#: a solver that did not converge can go on with other limits
+RESUME_SOLVER_KEYS = ("scheme.max_iterations", "scheme.max_sweeps", "scheme.tolerance", "hydro.h_max_iterations")
+#: what a resumed run may change: where and how often it writes, how far and on how many threads it
+#: runs, and the solvers' limits
+RESUME_CHANGEABLE = ("output.*", "time.end", "time.max_steps", "run.threads", *RESUME_SOLVER_KEYS)
 
 
 def changeable_on_resume(key: str) -> bool:
@@ -530,6 +535,33 @@ def resume_state(out, params: Optional[Params] = None):
     return params, problem, engine, first, ck["e0"]
 
 
+def failed_step(error: Exception, out: Path, engine, params: Params, **checkpoint):
+    """Raises `error` again (its class) after writing a checkpoint of the engine's state, that of the
+    last good step: the message (one line) adds where the checkpoint is and how to resume from it
+    with other solver limits (RESUME_SOLVER_KEYS that the scheme has). The checkpoint's path is the
+    error's `checkpoint` (None when it could not be written; the message then says why)."""
+    from .checkpoint import write_checkpoint
+    from .errors import OutputError
+
+    what = " ".join(str(error).split())
+    keys = [k for k in RESUME_SOLVER_KEYS if k in params.as_flat_dict()]
+    try:
+        path = write_checkpoint(out, engine, distributed=params["output.distributed"], **checkpoint)
+    except OutputError as oe:
+        path, message = None, f"{what}; the last good state (step {engine.steps}, t = {engine.time:g}) " \
+                              f"could not be checkpointed: {oe}"
+    else:
+        message = (f"{what}; the last good state (step {engine.steps}, t = {engine.time:g}) is in {path}: "
+                   f"continue with vesph run --resume {out}, changing " + " or ".join(f"--set {k}=..." for k in keys)
+                   + " (each may change on resume)")
+    try:
+        again = type(error)(message)
+    except Exception:  # noqa: BLE001 - an exception class that takes other arguments keeps its own message
+        raise error from None
+    again.checkpoint = path
+    raise again from error
+
+
 def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=None, quiet: bool = False,
         plot: Optional[bool] = None, resume=None, overwrite: bool = False) -> RunResult:
     """Runs to time.end, writing snapshots; returns the final state and errors.
@@ -545,7 +577,11 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
     checkpoint; the snapshots then equal those of a run never stopped. `params`,
     if given, may differ from the checkpoint's only in RESUME_CHANGEABLE keys;
     the output goes to `out_dir`, by default the checkpoint's run directory.
-    Reaching time.max_steps writes a checkpoint and raises MaxStepsReached.
+    Reaching time.max_steps writes a checkpoint and raises MaxStepsReached. A step that fails
+    (vesph.errors.RunFailed: a solver that does not converge, a non-physical state) leaves the
+    engine at the last good step; a checkpoint of it is written and the error raised again, naming
+    it and the solver limits a resume may change (`failed_step`). Snapshots and steps.csv up to
+    that step stay.
     """
     from .atomic import check_writable
     from .checkpoint import find_checkpoint, write_checkpoint
@@ -626,6 +662,10 @@ def run(params: Optional[Params], problem: Optional[Problem] = None, out_dir=Non
                 before, clock = engine.steps, wallclock.perf_counter()
                 try:
                     engine.advance_to(target, chunk)
+                except RunFailed as e:
+                    # the engine is back at its last good step (the failed one undone): keep it
+                    failed_step(e, out, engine, params, params_yaml=params_yaml, next_snapshot=k, e0=e0,
+                                problem=problem)
                 finally:
                     rows = engine.drain_log()
                     log.append(rows)
