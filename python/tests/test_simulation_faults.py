@@ -1,5 +1,6 @@
 """Simulation under faults (issue 16, items 13 and 14): Ctrl-C inside run() raises KeyboardInterrupt
-within a step and leaves a consistent state; a failed step marks the Simulation unusable."""
+within a step and leaves a consistent state; a failed step is undone (the engine restores the last
+good step, issue 13), so the Simulation goes on from there."""
 
 import signal
 import subprocess
@@ -85,7 +86,7 @@ def failing_volume_sedov():
 
 
 @pytest.mark.parametrize("how", ["run", "step"])
-def test_a_failed_step_makes_the_simulation_unusable(how, tmp_path):
+def test_a_failed_step_is_undone_and_the_simulation_goes_on_from_the_last_good_one(how, tmp_path):
     sim = failing_volume_sedov()
     with pytest.raises(SolverError, match="step 39"):
         if how == "run":
@@ -93,20 +94,25 @@ def test_a_failed_step_makes_the_simulation_unusable(how, tmp_path):
         else:
             for _ in range(1000):
                 sim.step()
-    assert sim.failure is not None and "step 39 failed" in sim.failure and "38 steps completed" in sim.failure
+    assert sim.failure is not None and "step 39 failed" in sim.failure and "that of step 38" in sim.failure
     assert sim.steps == 38  # the engine counts completed steps only
-    # the engine itself refuses to go on, whoever calls it
-    with pytest.raises(EngineUnusable, match="cannot go on: step 39 failed"):
-        sim.engine.step()
-    # the diagnostics can still be read
+    # the state is that of step 38, bit for bit: no particle is part-way through step 39
+    ref = failing_volume_sedov()
+    for _ in range(38):
+        ref.step()
+    assert sim.time == ref.time
+    for k in ("positions", "velocities", "internal_energies", "volumes", "smoothing_lengths"):
+        assert np.array_equal(sim.particles[k], ref.particles[k]), k
+    assert np.all(sim.particles.volumes > 0)
     assert len(sim.log["step"]) == 38 and sim.log["step"][-1] == 38
-    assert np.sum(sim.particles.volumes <= 0) > 0
-    assert np.isfinite(sim.totals["energy"])
-    # ... and everything that would go on from the half-updated state is refused, naming the failure
-    for call in (sim.step, sim.run, lambda: sim.write_snapshot(tmp_path / "s.hdf5")):
-        with pytest.raises(EngineUnusable, match=r"refused: step 39 failed .*38 steps completed"):
-            call()
-    assert not (tmp_path / "s.hdf5").exists()
+    # it can be written, and stepping again from it fails the same way, changing nothing
+    sim.write_snapshot(tmp_path / "s.hdf5")
+    from vesph.snapshot import read_snapshot
+
+    assert read_snapshot(tmp_path / "s.hdf5")["time"] == ref.time
+    with pytest.raises(SolverError, match="step 39"):
+        sim.step()
+    assert sim.steps == 38 and np.array_equal(sim.particles.positions, ref.particles.positions)
 
 
 def test_engine_unusable_is_a_runtime_error():

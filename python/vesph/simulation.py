@@ -30,7 +30,6 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from . import problems
-from .errors import EngineUnusable
 from .params import SCHEMA, SCHEME_KEYS, ParameterError, Params, for_target, load_params
 from .problems.base import Problem
 from .run import (build_problem, engine_options, make_engine, next_pace, problem_from_snapshot, restart_params,
@@ -391,27 +390,20 @@ class Simulation:
 
     @property
     def failure(self) -> Optional[str]:
-        """None, or what failed: after a failed step the particles are left part-way through that
-        step (``steps`` and ``time`` count the completed steps only), and the Simulation, like its
-        engine, refuses to go on."""
+        """None, or what the last failed step was: the engine undoes a step that fails (a solver that
+        does not converge, a non-physical state), so the particles, ``steps`` and ``time`` stay those
+        of the last good step. The Simulation can be read, written (write_snapshot) and stepped again
+        from there; with the same settings the step fails the same way (the engine is deterministic)."""
         return getattr(self, "_failure", None)
 
-    def _check_usable(self, what: str) -> None:
-        if self.failure is not None:
-            raise EngineUnusable(f"{what} refused: {self.failure}; read sim.particles, sim.totals and sim.log "
-                                 "to see why, and build a new Simulation to run again")
-
     def _engine_call(self, call, *args):
-        """An engine stepping call; an engine error marks the Simulation unusable (see `failure`)."""
-        before = self.steps
+        """An engine stepping call; an engine error is recorded in `failure` and raised."""
         try:
             return call(*args)
-        except Exception as e:  # noqa: BLE001 - re-raised; only marks the state
+        except Exception as e:  # noqa: BLE001 - re-raised; only recorded
             self._drain()
-            logged = self._log.get("step") or [before]
-            done = max(before, int(logged[-1]))     # the log holds completed steps only
-            self._failure = (f"step {done + 1} failed ({type(e).__name__}: {e}) and left the engine part-way "
-                             f"through it ({done} steps completed, t = {self.time:g})")
+            self._failure = (f"step {self.steps + 1} failed ({type(e).__name__}: {e}); the state is that of "
+                             f"step {self.steps}, the last good one (t = {self.time:g})")
             raise
         finally:
             self._drain()
@@ -419,10 +411,7 @@ class Simulation:
     def step(self, dt_limit: float = math.inf) -> float:
         """One step (of at most dt_limit); returns the step taken. The GIL is released meanwhile.
 
-        If the step fails the engine's error is raised and the Simulation becomes unusable
-        (`failure`): later step(), run() and write_snapshot() raise vesph.errors.EngineUnusable,
-        while its arrays, totals and log can still be read."""
-        self._check_usable("step()")
+        If the step fails the engine's error is raised and the step is undone (`failure`)."""
         if not dt_limit > 0:
             raise ValueError(f"dt_limit must be a positive time, got {dt_limit!r}")
         return self._engine_call(self.engine.step, float(dt_limit))
@@ -440,9 +429,8 @@ class Simulation:
         Ctrl-C (SIGINT) raises KeyboardInterrupt after the step in progress (or within about
         CHUNK_SECONDS when steps are shorter): the engine advances a few steps per call and the
         signal is looked at between calls, so the Simulation is left at a completed step and
-        can go on. A failed step makes it unusable, as for `step`.
+        can go on. A failed step is undone, as for `step`, and its error raised.
         """
-        self._check_usable("run()")
         until = self.params["time.end"] if until is None else float(until)
         if every is not None and (int(every) != every or every < 1):
             raise ValueError(f"every must be a positive whole number of steps, got {every!r}")
@@ -492,9 +480,8 @@ class Simulation:
     # ------------------------------------------------------------------ output
 
     def write_snapshot(self, path) -> Path:
-        """Writes the state as a SWIFT-layout HDF5 snapshot (vesph.snapshot.write_snapshot); refused
-        (EngineUnusable) after a failed step, whose state is part-way through it."""
-        self._check_usable("write_snapshot()")
+        """Writes the state as a SWIFT-layout HDF5 snapshot (vesph.snapshot.write_snapshot); after a
+        failed step, that of the last good step."""
         flat = self.params.as_flat_dict()
         flat["hydro.kernel"] = self.engine.kernel
         if self._from_arrays:
