@@ -80,39 +80,42 @@ def test_run_in_chunks_gives_the_same_steps_and_callbacks():
     assert seen[:-1] == list(range(7, 7 * len(seen[:-1]) + 1, 7)) and seen[-1] == c.steps == a.steps
 
 
-def failing_volume_sedov():
-    # the volume scheme with the cubic default fails on the 2-D blast at step 39 (V < 0 for 4 particles)
-    return vesph.Simulation.from_problem("sedov", dim=2, resolution=16, scheme="volume", threads=1)
+def failing_sedov():
+    # hydro.h_max_iterations = 3 is enough on the lattice at t = 0, not for a particle behind the
+    # blast's shock some steps later (step 15 in 2-D at 16^2 with ssph)
+    return vesph.Simulation.from_problem("sedov", dim=2, resolution=16, scheme="ssph", threads=1,
+                                         **{"hydro.h_max_iterations": 3})
 
 
 @pytest.mark.parametrize("how", ["run", "step"])
 def test_a_failed_step_is_undone_and_the_simulation_goes_on_from_the_last_good_one(how, tmp_path):
-    sim = failing_volume_sedov()
-    with pytest.raises(SolverError, match="step 39"):
+    sim = failing_sedov()
+    with pytest.raises(SolverError, match=r"step \d+, .*did not converge") as caught:
         if how == "run":
             sim.run(until=1.0)
         else:
             for _ in range(1000):
                 sim.step()
-    assert sim.failure is not None and "step 39 failed" in sim.failure and "that of step 38" in sim.failure
-    assert sim.steps == 38  # the engine counts completed steps only
-    # the state is that of step 38, bit for bit: no particle is part-way through step 39
-    ref = failing_volume_sedov()
-    for _ in range(38):
+    good = sim.steps            # the engine counts completed steps only
+    assert good > 5 and f"step {good + 1}," in str(caught.value)
+    assert sim.failure is not None
+    assert f"step {good + 1} failed" in sim.failure and f"that of step {good}" in sim.failure
+    # the state is that of the last good step, bit for bit: no particle is part-way through the next
+    ref = failing_sedov()
+    for _ in range(good):
         ref.step()
     assert sim.time == ref.time
-    for k in ("positions", "velocities", "internal_energies", "volumes", "smoothing_lengths"):
+    for k in ("positions", "velocities", "internal_energies", "densities", "smoothing_lengths"):
         assert np.array_equal(sim.particles[k], ref.particles[k]), k
-    assert np.all(sim.particles.volumes > 0)
-    assert len(sim.log["step"]) == 38 and sim.log["step"][-1] == 38
+    assert len(sim.log["step"]) == good and sim.log["step"][-1] == good
     # it can be written, and stepping again from it fails the same way, changing nothing
     sim.write_snapshot(tmp_path / "s.hdf5")
     from vesph.snapshot import read_snapshot
 
     assert read_snapshot(tmp_path / "s.hdf5")["time"] == ref.time
-    with pytest.raises(SolverError, match="step 39"):
+    with pytest.raises(SolverError, match=f"step {good + 1},"):
         sim.step()
-    assert sim.steps == 38 and np.array_equal(sim.particles.positions, ref.particles.positions)
+    assert sim.steps == good and np.array_equal(sim.particles.positions, ref.particles.positions)
 
 
 def test_engine_unusable_is_a_runtime_error():
