@@ -126,7 +126,8 @@ def test_scheme_specific_keys_accepted_for_their_scheme():
     v = load_params(text="scheme:\n  name: volume\n  omega: 1.5\n  tolerance: 1e-2\n")
     assert v["scheme.omega"] == 1.5 and v["scheme.tolerance"] == 1e-2
     assert v.section("scheme") == {"name": "volume", "solver": "sor", "omega": 1.5, "sweeps": 2,
-                                   "max_sweeps": 100, "tolerance": 1e-2, "h_mode": "adaptive"}
+                                   "max_sweeps": 1000, "tolerance": 1e-2, "h_mode": "adaptive",
+                                   "volume_floor": 0.25}
     assert set(load_params().section("scheme")) == {"name"}
 
 
@@ -258,4 +259,4 @@ def test_engine_settings_are_the_schema_defaults_and_checked_by_the_engine():
             engine(settings)
     e = engine({"scheme.name": "pa", "scheme.alpha": 0.5, "hydro.gamma": 1.4})
     assert e.scheme == "pa" and e.kernel == "cubic"
-    assert engine({"scheme.name": "volume"}).kernel == "wendland-c2"   # auto: the scheme's kernel
+    assert engine({"scheme.name": "volume"}).kernel == "wendland-c4"   # auto: the scheme's kernel

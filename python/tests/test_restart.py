@@ -98,9 +98,10 @@ def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
 
 
 def test_a_failing_run_names_particle_step_pass_and_scheme_and_keeps_its_checkpoint(tmp_path):
-    # the volume scheme cannot hold the Sedov blast's pressure contrast: V < 0 within 40 steps
+    # without its lower bound on V the volume scheme cannot hold the Sedov blast: V < 0 within 20 steps
     out = tmp_path / "sedov"
-    r = vesph("run", "sedov", "--scheme", "volume", "--set", "output.plot=false", "--checkpoint-every", "10",
+    r = vesph("run", "sedov", "--scheme", "volume", "--set", "scheme.volume_floor=0", "--set", "output.plot=false",
+              "--checkpoint-every", "10",
               "--quiet", "--out", str(out))
     assert r.returncode == 1, r.stderr
     for words in ("particle", "step", "volume pass", "scheme volume"):

@@ -41,7 +41,7 @@ def test_volume_scheme_defaults_to_a_wendland_kernel_and_warns_for_b_splines(tmp
         out_dir=tmp_path / "a", quiet=True)
     assert json.loads((tmp_path / "a" / "errors.json").read_text())["scheme"] == "volume"
     with h5py.File(tmp_path / "a" / "snapshot_0001.hdf5") as f:
-        assert f["HydroScheme"].attrs["Kernel function"] == "wendland-c2"
+        assert f["HydroScheme"].attrs["Kernel function"] == "wendland-c4"
     with pytest.warns(UserWarning, match="B-spline"):
         run(params("sod", "scheme.name=volume", "hydro.kernel=cubic", "problem.resolution=50",
                    "output.snapshots=1", "output.plot=false", "time.end=0.01"), out_dir=tmp_path / "b", quiet=True)

@@ -43,6 +43,18 @@ pub enum KernelKind {
 use KernelKind::*;
 
 impl KernelKind {
+    /// The kernel's own η of h = η V^(1/D) (`hydro.eta: 0`): 1.2348, 48 nominal
+    /// neighbours with the cubic spline in 3-D as in SWIFT, for all but Wendland C4,
+    /// which takes 1.5: there its lattice sum Σ_j W_ij / n is within 0.2% of 1 and
+    /// the volume-element form's gradient factor (formulations.md (F22)) within 0.6%,
+    /// in 1-D to 3-D, where η = 1.2348 leaves 0.7% and 2.5% (Wendland C2: 2.2% and 6.3%).
+    pub fn default_eta(&self) -> f64 {
+        match self {
+            WendlandC4 => 1.5,
+            _ => 1.2348,
+        }
+    }
+
     /// Every kernel, in the order error messages list their names.
     pub const ALL: [KernelKind; 5] = [
         CubicSpline,

@@ -281,8 +281,12 @@ impl<const D: usize> Simulation<D> {
 
     /// As [`Self::new`], on the ranks of `comm`: every rank passes the same
     /// (whole) initial conditions and keeps its own stretch of the curve.
-    pub fn with_comm(ic: InitialState<D>, config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
+    pub fn with_comm(ic: InitialState<D>, mut config: Config, comm: Arc<dyn Comm>) -> Result<Self> {
         config.validate()?;
+        if config.smoothing.eta == 0.0 {
+            // `hydro.eta: 0` is the kernel's own
+            config.smoothing.eta = config.kernel.default_eta();
+        }
         ic.validate()?;
         let b = ic.sim_box;
         let mut parts = ic.into_particles(config.smoothing.eta);

@@ -26,6 +26,8 @@ fn volume_config(solver: VolumeSolver, sweeps: u32, tolerance: f64) -> Config {
             sweeps,
             max_sweeps: sweeps.max(2000),
             tolerance,
+            // the unconstrained linear solve, A V = 1
+            volume_floor: 0.0,
             ..VolumeSettings::default()
         }),
         kernel: KernelKind::WendlandC2,
@@ -467,4 +469,41 @@ fn evolve_mode_stays_close_to_the_iterated_weights() {
     // SPH estimate of div v; re-synchronisation (scheme.resync_every) removes it
     eprintln!("evolved vs iterated volumes after 20 steps: {d:.1e}");
     assert!(d < 5e-2, "evolved Z drifted by {d:e}");
+}
+
+#[test]
+fn projected_sor_keeps_volumes_above_the_floor_where_the_exact_solve_goes_negative() {
+    // 216 particles each anywhere in its cell of a 6³ lattice: the exact solution of
+    // A V = 1 has a negative volume (formulations.md §4)
+    let ic = common::perturbed_lattice::<3>(6, 1.0, 0.0, 0.0, 7);
+    let config = |floor: f64| Config {
+        scheme: SchemeChoice::Volume(VolumeSettings {
+            max_sweeps: 5000,
+            tolerance: 1e-9,
+            volume_floor: floor,
+            ..VolumeSettings::default()
+        }),
+        kernel: KernelKind::WendlandC2,
+        threads: 2,
+        ..Config::default()
+    };
+    let err = Simulation::<3>::new(ic.clone(), config(0.0))
+        .err()
+        .expect("V < 0 unbounded");
+    assert!(err.message.contains("V = -"), "{}", err.message);
+    let sim = Simulation::<3>::new(ic, config(0.25)).unwrap();
+    let r = residuals(&sim);
+    let (mut at_floor, p) = (0, &sim.parts);
+    for i in 0..p.n_owned {
+        // n_i = Σ_j W(r_ij, h_i) is what the floor is relative to; V ≥ floor / n_i
+        assert!(p.volume[i] > 0.0);
+        if r[i] > 1e-9 {
+            // only a particle held at its floor may have Σ_j V_j W_ij > 1 (the KKT condition)
+            at_floor += 1;
+        } else {
+            assert!(r[i].abs() < 1e-9, "particle {i}: residual {}", r[i]);
+        }
+    }
+    eprintln!("{at_floor} of {} particles at the floor", p.n_owned);
+    assert!(at_floor > 0, "the bound must be active here");
 }

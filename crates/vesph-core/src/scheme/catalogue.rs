@@ -90,8 +90,9 @@ pub const SCHEMES: &[SchemeInfo] = &[
         name: "volume",
         summary: "the alpha -> 0 limit: sum_j V_j W_ij = 1 solved by SOR (or CG) every step",
         weight: &[(Quantity::Volume, Power::Fixed(1.0))],
-        // B-splines are not positive definite in 2-D and 3-D: the matrix can be singular
-        default_kernel: KernelKind::WendlandC2,
+        // B-splines are not positive definite in 2-D and 3-D: the matrix can be singular;
+        // Wendland C4 (at its own eta, 1.5) keeps the lattice errors below 0.6% where C2 has 2-6%
+        default_kernel: KernelKind::WendlandC4,
         keys: VolumeSettings::KEYS,
     },
 ];
@@ -226,9 +227,11 @@ impl Settings for VolumeSettings {
         Key::new("omega", Default::Float(1.0), Rule::Range {
                 lo: 0.0, lo_closed: false, hi: 2.0, hi_closed: false, }, "SOR relaxation factor"),
         Key::new("sweeps", Default::Int(2), Rule::above(0.0, false), "solver sweeps (or CG iterations) every step"),
-        Key::new("max_sweeps", Default::Int(100), Rule::above(0.0, false), "sweeps go on past `sweeps` until the residual is below `tolerance`, up to this many; then the run stops"),
+        Key::new("max_sweeps", Default::Int(1000), Rule::above(0.0, false), "sweeps go on past `sweeps` until the residual is below `tolerance`, up to this many; then the run stops"),
         Key::new("tolerance", Default::Float(1e-3), Rule::above(0.0, false), "largest accepted residual max_i |sum_j V_j W_ij - 1|"),
         Key::new("h_mode", Default::Text("adaptive"), Rule::OneOf(&["adaptive", "constant"]), "adaptive or constant smoothing lengths"),
+        Key::new("volume_floor", Default::Float(0.25), Rule::Range {
+                lo: 0.0, lo_closed: true, hi: 1.0, hi_closed: false, }, "SOR keeps V_i >= volume_floor / sum_j W_ij (a projected sweep: where the bound holds, sum_j V_j W_ij >= 1 instead of = 1); 0 = no bound, and V <= 0 stops the run"),
     ];
 
     fn get(&self, name: &str) -> Value {
@@ -247,6 +250,7 @@ impl Settings for VolumeSettings {
             "sweeps" => Value::Int(self.sweeps as u64),
             "max_sweeps" => Value::Int(self.max_sweeps as u64),
             "tolerance" => Value::Float(self.tolerance),
+            "volume_floor" => Value::Float(self.volume_floor),
             "h_mode" => Value::Text(
                 if self.constant_h {
                     "constant"
@@ -278,6 +282,7 @@ impl Settings for VolumeSettings {
             "sweeps" => self.sweeps = v.as_u64() as u32,
             "max_sweeps" => self.max_sweeps = v.as_u64() as u32,
             "tolerance" => self.tolerance = v.as_f64(),
+            "volume_floor" => self.volume_floor = v.as_f64(),
             "h_mode" => self.constant_h = v.as_text() == "constant",
             _ => unreachable!("volume has no setting {name}"),
         }

@@ -32,8 +32,8 @@ impl Settings for Config {
     const KEYS: &'static [Key] = &[
         Key::new("scheme.name", Default::Text("disph"), Rule::OneOf(&["ssph", "disph", "pa", "volume"]), "SPH formulation; the other scheme keys depend on it"),
         Key::new("hydro.gamma", Default::Float(5.0 / 3.0), Rule::above(1.0, false), "adiabatic index (default 5/3)"),
-        Key::new("hydro.kernel", Default::Text("auto"), Rule::OneOf(KERNELS), "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c2 for volume)"),
-        Key::new("hydro.eta", Default::Float(1.2348), Rule::above(0.0, false), "h = eta V^(1/D); 1.2348 with the cubic spline gives 48 nominal neighbours in 3-D as in SWIFT"),
+        Key::new("hydro.kernel", Default::Text("auto"), Rule::OneOf(KERNELS), "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c4 for volume)"),
+        Key::new("hydro.eta", Default::Float(0.0), Rule::above(0.0, true), "h = eta V^(1/D); 0 = the kernel's own: 1.5 for wendland-c4, 1.2348 for the others (48 nominal neighbours in 3-D with the cubic spline, as in SWIFT)"),
         Key::new("hydro.h_tolerance", Default::Float(1e-6), Rule::above(0.0, false), "relative tolerance of the smoothing-length iteration"),
         Key::new("hydro.h_max_iterations", Default::Int(50), Rule::above(0.0, false), "maximum smoothing-length iterations"),
         Key::new("hydro.eos", Default::Text("ideal"), Rule::OneOf(&["ideal", "stiffened"]), "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf"),
@@ -280,7 +280,7 @@ mod tests {
             Config::from_settings(1, &[set("scheme.name", Value::Text("volume".into()))]).unwrap();
         assert_eq!(
             v.kernel,
-            KernelKind::WendlandC2,
+            KernelKind::WendlandC4,
             "auto is the scheme's kernel"
         );
         assert!(!v.viscosity.balsara, "auto is off in 1-D");

@@ -58,6 +58,9 @@ pub struct VolumeSettings {
     /// keep every h at its initial value (the notes' choice) instead of
     /// h = η n^(-1/D) from the number density each step
     pub constant_h: bool,
+    /// SOR keeps V_i ≥ `volume_floor` / n_i (n_i = Σ_j W_ij): the projected
+    /// sweep of the bound-constrained problem; 0 = no bound
+    pub volume_floor: f64,
 }
 
 impl Default for VolumeSettings {
@@ -69,6 +72,7 @@ impl Default for VolumeSettings {
             max_sweeps: 0,
             tolerance: f64::NAN,
             constant_h: false,
+            volume_floor: f64::NAN,
         }
         .with_defaults()
     }
@@ -85,6 +89,16 @@ impl VolumeSettings {
             )));
         }
         Ok(())
+    }
+}
+
+/// The lower bound of a volume, `fraction` / n_i of the Shepard volume (none for 0).
+#[inline(always)]
+fn floor_of(fraction: f64, number_density: f64) -> f64 {
+    if fraction > 0.0 {
+        fraction / number_density
+    } else {
+        f64::NEG_INFINITY
     }
 }
 
@@ -144,9 +158,11 @@ impl VolumeScheme {
                     let (off, diag) = self
                         .rows
                         .row(r, |j| unsafe { *shared.ptr().add(ghosts.resolve(j, n)) });
+                    // projected SOR: the update, kept above the floor
+                    let floor = floor_of(self.s.volume_floor, self.rows.number_density[r]);
                     unsafe {
                         let v = shared.ptr().add(i);
-                        *v = (1.0 - omega) * *v + omega * (1.0 - off) / diag;
+                        *v = ((1.0 - omega) * *v + omega * (1.0 - off) / diag).max(floor);
                     }
                 }
             });
@@ -211,9 +227,17 @@ impl VolumeScheme {
         let v = &pass.parts.volume;
         self.residual.resize(n, 0.0);
         let rows = &self.rows;
+        let floor = match self.s.solver {
+            VolumeSolver::Sor { .. } => self.s.volume_floor,
+            VolumeSolver::Cg => 0.0,
+        };
         self.residual.par_iter_mut().enumerate().for_each(|(i, r)| {
             let (off, diag) = rows.row(i, |j| v[ghosts.resolve(j, n)]);
             *r = off + diag * v[i] - 1.0;
+            // at the floor the bound-constrained solution has Σ_j V_j W_ij ≥ 1
+            if v[i] <= floor_of(floor, rows.number_density[i]) {
+                *r = r.min(0.0);
+            }
         });
         let mut worst = (0.0f64, 0usize);
         for (i, r) in self.residual.iter().enumerate() {
@@ -328,8 +352,13 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
             {
                 return Err(Error::solver(format!(
                     "volume scheme: particle {} has V = {:e} after {sweeps} sweeps; the particles are too \
-                     disordered for Σ_j V_j W_ij = 1 (try a Wendland kernel or a larger hydro.eta)",
-                    p.id[i], p.volume[i]
+                     disordered for Σ_j V_j W_ij = 1 to have a positive solution ({})",
+                    p.id[i],
+                    p.volume[i],
+                    match self.s.solver {
+                        VolumeSolver::Sor { .. } => "set scheme.volume_floor > 0, e.g. 0.25, to bound V from below",
+                        VolumeSolver::Cg => "use scheme.solver: sor, which bounds V from below by scheme.volume_floor",
+                    }
                 )));
             }
         }
