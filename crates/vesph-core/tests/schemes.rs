@@ -494,14 +494,14 @@ fn projected_sor_keeps_volumes_above_the_floor_where_the_exact_solve_goes_negati
     let sim = Simulation::<3>::new(ic, config(0.25)).unwrap();
     let r = residuals(&sim);
     let (mut at_floor, p) = (0, &sim.parts);
-    for i in 0..p.n_owned {
+    for (i, &r) in r.iter().enumerate() {
         // n_i = Σ_j W(r_ij, h_i) is what the floor is relative to; V ≥ floor / n_i
         assert!(p.volume[i] > 0.0);
-        if r[i] > 1e-9 {
+        if r > 1e-9 {
             // only a particle held at its floor may have Σ_j V_j W_ij > 1 (the KKT condition)
             at_floor += 1;
         } else {
-            assert!(r[i].abs() < 1e-9, "particle {i}: residual {}", r[i]);
+            assert!(r.abs() < 1e-9, "particle {i}: residual {r}");
         }
     }
     eprintln!("{at_floor} of {} particles at the floor", p.n_owned);
