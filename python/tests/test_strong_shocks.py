@@ -1,0 +1,48 @@
+"""Issue 13: the notes' schemes complete the strong-shock problems that motivate them.
+
+Small versions of the blasts (the thresholds of the full resolutions are `vesph validate`'s): every
+run must complete, pa's Newton solve must take few steps (the issue asks a median of at most 10
+per step), and the volume scheme's bounded solve must keep every volume positive.
+"""
+
+import numpy as np
+import pytest
+
+import vesph
+
+
+def run(problem, scheme, resolution, end, **sets):
+    name, _, alpha = scheme.partition(":")
+    extra = {"scheme.alpha": float(alpha)} if alpha else {}
+    sim = vesph.Simulation.from_problem(problem, dim=2, resolution=resolution, scheme=name, threads=1,
+                                        **extra, **sets)
+    e0 = sim.totals["energy"]
+    sim.run(until=end)
+    return sim, sim.totals["energy"] / e0 - 1.0
+
+
+@pytest.mark.parametrize("scheme", ["pa:0.1", "pa:0.25", "pa:0.5", "volume"])
+def test_the_sedov_blast_completes_with_positive_volumes_and_few_solver_steps(scheme):
+    # before issue 13: pa failed at step 61 / 2 (alpha 0.1 / 0.25), volume at step 39 with V < 0
+    sim, drift = run("sedov", scheme, 32, 0.05)
+    assert sim.time == pytest.approx(0.05)
+    assert np.all(sim.particles.volumes > 0)
+    its = np.asarray(sim.log["solver_iterations"])
+    if scheme.startswith("pa"):
+        assert np.median(its) <= 10, f"median Newton steps {np.median(its)}"
+    # total energy to the time-integration error of the default Courant factor (the issue: 1e-3 at 48²)
+    assert abs(drift) < 3e-3
+
+
+@pytest.mark.parametrize("scheme", ["pa:0.1", "volume"])
+def test_noh_completes_and_its_post_shock_state_is_near_the_exact_one(scheme):
+    # before issue 13: pa failed at step 1 / 12 (alpha 0.1 / 0.25)
+    sim, _ = run("noh", scheme, 30, 0.6)
+    m = vesph.problems.metrics("noh", sim.engine.arrays(), sim.time, sim.problem)
+    its = np.asarray(sim.log["solver_iterations"])
+    if scheme.startswith("pa"):
+        assert np.median(its) <= 10
+    # Noh (1987): rho = 16, P = 16/3 behind the shock. At 30 particles per unit length this is a
+    # regression guard (measured rho -12% / -15%, P -7% / -7% for pa / volume); the issue's 10% is
+    # validate's, at 50
+    assert abs(m["post_shock_density_error"]) < 0.2 and abs(m["post_shock_pressure_error"]) < 0.12
