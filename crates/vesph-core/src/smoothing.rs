@@ -150,6 +150,8 @@ fn solve_one<const D: usize>(
     let mut last = s.fixed_h;
     // Newton converges quadratically: a step this small leaves an error far below the tolerance
     let final_step = s.tolerance.sqrt();
+    // the particle's own share of its smoothed weight at the last h tried
+    let mut self_share = 0.0;
     for it in 0..s.max_iterations {
         if gamma_k * h > reach.0 {
             return Err(Error::ghosts_too_narrow(gamma_k * h));
@@ -180,6 +182,7 @@ fn solve_one<const D: usize>(
             )));
         }
         let h_target = s.eta * (zi / y).powf(1.0 / D as f64);
+        self_share = zi * kernel.w(0.0, h) / y;
         if s.fixed_h || (h_target / h - 1.0).abs() < s.tolerance {
             let sm = if last {
                 sm
@@ -214,9 +217,24 @@ fn solve_one<const D: usize>(
         last = (h_new / h - 1.0).abs() < final_step;
         h = h_new;
     }
+    let advice = if self_share > 0.5 {
+        // y is then dominated by the particle's own term Z_i W(0, h) ∝ h^-D, so Z/y ∝ h^D and
+        // h = η (Z/y)^(1/D) holds for almost no h: more iterations cannot find one
+        format!(
+            "its own weight is {:.0}% of its smoothed weight, so h = eta (Z/y)^(1/D) has no solution \
+             of normal size and more iterations will not find one: give the hot gas more particles, or \
+             use scheme pa or volume, which take h from the number density",
+            100.0 * self_share
+        )
+    } else {
+        format!(
+            "raise hydro.h_max_iterations (now {}) or hydro.h_tolerance (now {:.1e})",
+            s.max_iterations, s.tolerance
+        )
+    };
     Err(Error::solver(format!(
         "smoothing length of particle {} did not converge in {} iterations (h = {h:.6e}, \
-         tolerance {:.1e}); raise hydro.h_max_iterations or check the initial conditions",
+         tolerance {:.1e}); {advice}",
         parts.id[i], s.max_iterations, s.tolerance
     )))
 }
