@@ -1,8 +1,8 @@
 """A step that fails (issue 13 item 6): the engine undoes it, run() checkpoints the last good
 step and raises the error naming the checkpoint and the solver limits a resume may change; the
 run then goes on from that checkpoint with another limit. The failure used: the 2-D Sedov blast at
-16^2 with ssph and hydro.h_max_iterations = 3, enough for the lattice at t = 0 but not for a
-particle behind the shock at step 16 (with output.snapshots = 4)."""
+16^2 with ssph, hydro.h_max_iterations = 3 and hydro.h_tolerance = 1e-7, enough for the lattice at t = 0 but not for a
+particle behind the shock at step 6 (with output.snapshots = 4)."""
 
 import numpy as np
 import pytest
@@ -16,7 +16,8 @@ from vesph.snapshot import read_snapshot
 
 pytest.importorskip("vesph._engine")
 
-SETS = ["problem.resolution=16", "scheme.name=ssph", "output.snapshots=4", "output.plot=false", "run.threads=1"]
+SETS = ["problem.resolution=16", "scheme.name=ssph", "output.snapshots=4", "output.plot=false", "run.threads=1",
+        "hydro.h_tolerance=1e-7"]
 
 
 def params(*extra):
@@ -41,11 +42,13 @@ def test_a_failed_step_leaves_a_checkpoint_of_the_last_good_step(tmp_path):
     assert e.checkpoint == ck["path"] and str(ck["path"]) in msg
     assert f"vesph run --resume {tmp_path / 'a'}" in msg and "--set hydro.h_max_iterations=" in msg
     step = int(ck["state"]["steps"])
-    assert step > 5 and f"step {step + 1}," in msg and f"(step {step}, t = " in msg
+    assert step > 3 and f"step {step + 1}," in msg and f"(step {step}, t = " in msg
     # nothing written is lost: steps.csv holds every good step, the snapshots before the failure stay
     assert rows(tmp_path / "a") == list(range(1, step + 1))
     snaps = sorted((tmp_path / "a").glob("snapshot_*.hdf5"))
-    assert len(snaps) == 2 and read_snapshot(snaps[-1])["time"] == pytest.approx(0.025)
+    times = [read_snapshot(f)["time"] for f in snaps]
+    # every snapshot due before the failure (one each 0.025), and none after
+    assert times == pytest.approx(0.025 * np.arange(int(ck["state"]["time"] / 0.025) + 1))
     # the checkpoint is the state of that step, bit for bit: a run with a limit that is never
     # reached up to it, stopped there by time.max_steps, checkpoints the same arrays
     from vesph.errors import MaxStepsReached

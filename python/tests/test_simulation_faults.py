@@ -81,10 +81,10 @@ def test_run_in_chunks_gives_the_same_steps_and_callbacks():
 
 
 def failing_sedov():
-    # hydro.h_max_iterations = 3 is enough on the lattice at t = 0, not for a particle behind the
-    # blast's shock some steps later (step 15 in 2-D at 16^2 with ssph)
+    # hydro.h_max_iterations = 3 at h_tolerance 1e-7 is enough on the lattice at t = 0, not for a
+    # particle behind the blast's shock a few steps later (step 6 in 2-D at 16^2 with ssph)
     return vesph.Simulation.from_problem("sedov", dim=2, resolution=16, scheme="ssph", threads=1,
-                                         **{"hydro.h_max_iterations": 3})
+                                         **{"hydro.h_max_iterations": 3, "hydro.h_tolerance": 1e-7})
 
 
 @pytest.mark.parametrize("how", ["run", "step"])
@@ -97,7 +97,7 @@ def test_a_failed_step_is_undone_and_the_simulation_goes_on_from_the_last_good_o
             for _ in range(1000):
                 sim.step()
     good = sim.steps            # the engine counts completed steps only
-    assert good > 5 and f"step {good + 1}," in str(caught.value)
+    assert good > 3 and f"step {good + 1}," in str(caught.value)
     assert sim.failure is not None
     assert f"step {good + 1} failed" in sim.failure and f"that of step {good}" in sim.failure
     # the state is that of the last good step, bit for bit: no particle is part-way through the next

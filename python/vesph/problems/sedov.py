@@ -10,10 +10,14 @@ region r < 1.2 R_s still lies inside the box and away from the periodic images' 
 Particles: a cell-centred cubic lattice, `resolution` particles per box side (default 48 in 2-D,
 16 in 3-D: quick, coarse defaults; the shock front is only a few spacings wide there, and in 3-D
 16 is too coarse for the shell radius to within 5%, so `vesph validate` runs 32^3), equal masses.
-The blast energy goes in as internal energy, kernel-weighted: particle i at distance r_i from the
-origin gets E w_i / (m sum_j w_j) on top of the background u, with w the cubic B-spline W(r/r_dep)
-of support radius r_dep = 2 lattice spacings (12 particles in 2-D, 32 in 3-D at even resolutions;
-the origin is a lattice cell corner).
+The blast energy goes in as internal energy, shared equally by the particles within r_dep = 2 lattice
+spacings of the origin (12 particles in 2-D, 32 in 3-D at even resolutions; the origin is a lattice
+cell corner): each gets E / (N_dep m) on top of the background u, as SWIFT's SedovBlast examples
+inject it (uniformly into the N nearest particles). A kernel-weighted deposit (the cubic B-spline of
+r / r_dep, used before) gives the hottest particles far more entropy in the volume-element schemes,
+whose volumes grow with U at the smoothed pressure, and the energy they keep at the centre slows the
+shell: measured at 48^2, shell radius error disph -14.1% (uniform: +7.5%), volume -7.4% (-2.6%),
+ssph +3.0% (+2.8%).
 
 The exact solution is vesph.exact.sedov (similarity ODEs integrated numerically).
 """
@@ -38,10 +42,9 @@ L1_RADIUS = 1.2
 DEFAULTS = {"hydro.gamma": 5.0 / 3.0, "time.end": 0.1, "problem.dim": 2, "problem.resolution": 0}
 
 
-def _cubic_weight(q: np.ndarray) -> np.ndarray:
-    """Unnormalised cubic B-spline of support q < 1."""
-    q = np.asarray(q, dtype=float)
-    return np.where(q < 0.5, 1.0 - 6.0 * q**2 + 6.0 * q**3, np.where(q < 1.0, 2.0 * (1.0 - q) ** 3, 0.0))
+def _deposit_weight(q: np.ndarray) -> np.ndarray:
+    """1 inside the deposit radius (q = r / r_dep < 1), 0 outside: an equal share each."""
+    return (np.asarray(q, dtype=float) < 1.0).astype(float)
 
 
 def exact_state(positions: np.ndarray, t: float, dim: int, gamma: float) -> dict:
@@ -69,7 +72,7 @@ def make(dim: int = 2, resolution: int = 0, gamma: float = 5.0 / 3.0):
     positions = lattice([-L] * dim, [L] * dim, [n] * dim)
     mass = RHO0 * dx**dim
     r = np.sqrt((positions**2).sum(axis=1))
-    w = _cubic_weight(r / (DEPOSIT_SPACINGS * dx))
+    w = _deposit_weight(r / (DEPOSIT_SPACINGS * dx))
     u = u_from_p(P_BACKGROUND, RHO0, gamma) + E_BLAST * w / (mass * w.sum())
     sol = sedov(dim, float(gamma))
     t_max = (L / (L1_RADIUS * sol.xi0)) ** ((dim + 2) / 2.0) * math.sqrt(RHO0 / E_BLAST)
