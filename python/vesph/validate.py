@@ -126,7 +126,9 @@ def _riemann_case(test: int) -> Case:
 def _sedov_case(dim: int, quick: tuple, full: tuple) -> Case:
     xi0 = {2: 1.15379, 3: 1.15167}[dim]
     return Case("sedov", dim, quick, full, figure="radial", schemes=EVERY, pa_evolve=False,
-                setup=f"E = 1 in ρ0 = 1, P0 = 1e-5, γ = 5/3, {dim}-D, {'48²' if dim == 2 else '32³'} particles "
+                setup=f"E = 1, shared equally by the {12 if dim == 2 else 32} particles within 2 spacings of the "
+                      "origin (as in SWIFT's SedovBlast examples), in ρ0 = 1, P0 = 1e-5, γ = 5/3, "
+                      f"{dim}-D, {'48²' if dim == 2 else '32³'} particles "
                       "(problem.resolution; the 3-D default of vesph run is 16³, too coarse for this); pa "
                       "iterates y every step (its default). Shell radius: the outer half maximum of the mass "
                       "density of radial shells one lattice spacing wide (independent of each scheme's density "
