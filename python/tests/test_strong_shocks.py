@@ -30,7 +30,8 @@ def test_the_sedov_blast_completes_with_positive_volumes_and_few_solver_steps(sc
     its = np.asarray(sim.log["solver_iterations"])
     if scheme.startswith("pa"):
         assert np.median(its) <= 10, f"median Newton steps {np.median(its)}"
-    # total energy to the time-integration error of the default Courant factor (the issue: 1e-3 at 48²)
+    # a regression guard on the time-integration error at the default Courant factor (measured
+    # 6e-4 to 1.2e-3 here; the issue's 1e-3 at 48² is validate's threshold, which pa misses)
     assert abs(drift) < 3e-3
 
 

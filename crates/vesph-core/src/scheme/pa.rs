@@ -250,7 +250,7 @@ impl PressurePower {
     }
 
     /// v ↦ v + w∘(A (w∘v)): the Newton Jacobian I + S⁻¹ A diag(Z b) symmetrised by
-    /// D = diag(sqrt(S Z b)) (see [`Self::newton`]); `scale` holds w = sqrt(Z b / S).
+    /// D = diag(sqrt(S Z b)) (see [`Self::solve`]); `scale` holds w = sqrt(Z b / S).
     fn jacobian_product<const D: usize>(&mut self, pass: &VolumePass<'_, D>) {
         let n = pass.parts.n_owned;
         for i in 0..n {
