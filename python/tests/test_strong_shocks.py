@@ -50,12 +50,25 @@ def test_noh_completes_and_its_post_shock_state_is_near_the_exact_one(scheme):
 
 
 def test_conduction_brings_the_noh_pressure_of_disph_within_ten_percent():
-    # DISPH's pressure behind the Noh shock is 15% low without conduction (the default) and
-    # within the issue's 10% of Noh's exact 16/3 with it (measured -15.4% / -4.9% at 30)
+    # DISPH's pressure behind the Noh shock is 15% low without conduction. With the default
+    # conduction (alpha_u = 8, k = 2) it is within the issue's 10% of Noh's exact 16/3 at the
+    # issue's resolution, 50 (measured -8.1%), and at 30 it is closer than without conduction
+    # (measured -15.4% off, -10.5% on)
     errors = {}
-    for alpha_u in (0.0, 1.0):
-        sim, _ = run("noh", "disph", 30, 0.6, conduction_alpha=alpha_u)
+    for name, resolution, sets in (("off", 30, {"conduction_alpha": 0.0}), ("default", 30, {}),
+                                   ("default at 50", 50, {})):
+        sim, _ = run("noh", "disph", resolution, 0.6, **sets)
         m = vesph.problems.metrics("noh", sim.engine.arrays(), sim.time, sim.problem)
-        errors[alpha_u] = m["post_shock_pressure_error"]
-    # with conduction within the issue's 10%, and closer to Noh's 16/3 than without it
-    assert abs(errors[1.0]) < 0.1 and abs(errors[1.0]) < abs(errors[0.0]), errors
+        errors[name] = m["post_shock_pressure_error"]
+    assert abs(errors["default at 50"]) < 0.1, errors
+    assert abs(errors["default"]) < abs(errors["off"]), errors
+
+
+@pytest.mark.parametrize("scheme", ["ssph", "disph", "pa:0.1", "pa:0.2", "pa:0.25", "pa:0.5", "volume"])
+def test_the_sedov_shell_in_2d_is_within_five_percent_of_the_self_similar_radius(scheme):
+    # issue 13 item 3 at its own resolution, 48^2: Sedov's (1959) R_s = xi0 (E t^2 / rho0)^(1/4),
+    # xi0 = 1.15379 for gamma = 5/3. Without conduction disph is +7.8% and pa -7.6% to -14.8%
+    sim, drift = run("sedov", scheme, 48, 0.1)
+    m = vesph.problems.metrics("sedov", sim.engine.arrays(), sim.time, sim.problem)
+    assert abs(m["shell_shock_radius_error"]) < 0.05, m["shell_shock_radius_error"]
+    assert abs(drift) < 1e-3

@@ -12,9 +12,10 @@ from vesph.problems.tube_metrics import tube_l1
 
 def sedov_run(**kw):
     # without conduction: its exchange between particles on different steps is not synchronised,
-    # and with it the limited run loses 5.9e-3 of its energy here (4.0e-4 without; global steps
-    # 2.2e-4 with it). That is a defect of conduction with individual steps, reported in
-    # docs/formulations.md §5; these tests are about the bins and the limiter.
+    # and with the default conduction (alpha_u = 8, k = 2) the limited run loses 4.2e-3 of its
+    # energy here (4.0e-4 without; global steps 1.6e-4 with it). That is a defect of conduction
+    # with individual steps, reported as failing in docs/formulations.md section 5; these tests are
+    # about the bins and the limiter.
     kw.setdefault("conduction_alpha", 0.0)
     sim = Simulation.from_problem("sedov", dim=3, resolution=16, scheme="ssph", threads=2, **kw)
     e0 = sim.totals["energy"]

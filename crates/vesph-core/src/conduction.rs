@@ -6,6 +6,13 @@
 //! is large across a pressure jump (a blast's hot centre beside cold gas,
 //! or the pressure blip that standard SPH makes at a contact).
 //!
+//! Each pair is further weighted by the relative pressure jump
+//! s_ij = |p_i - p_j| / (p_i + p_j), raised to a power k (vesph's choice,
+//! formulations.md (F44)). s is at most 1, near 1 between a blast's hot
+//! centre and the cold gas beside it, and a few per cent at the pressure
+//! noise of a contact or a shear layer, which s^k (k = 2 by default) turns
+//! down by another factor s.
+//!
 //! Conduction and viscosity split the pairs: viscosity acts between
 //! approaching particles, conduction between the others (formulations.md
 //! (F44)). Across a shock every pair approaches, so conduction does not
@@ -18,10 +25,13 @@
 pub struct Conduction {
     /// strength α_u (0 turns conduction off)
     pub alpha: f64,
+    /// the power k of the relative pressure jump |Δp|/(p_i + p_j) that
+    /// weights the pair (0: Price's form unweighted)
+    pub pressure_jump_power: f64,
 }
 
 impl Conduction {
-    /// The pair coefficient κ_ij = α_u v_sig^u / ρ̄_ij for pairs that do not
+    /// The pair coefficient κ_ij = α_u s_ij^k v_sig^u / ρ̄_ij for pairs that do not
     /// approach (v_ij·r_ij ≥ 0; 0 for those that do), symmetric in i and j
     /// bit for bit, so that
     ///   dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂_ij·∇_i W_ij
@@ -31,8 +41,22 @@ impl Conduction {
     #[inline(always)]
     pub fn pair(&self, pi: f64, pj: f64, rhoi: f64, rhoj: f64, vdotr: f64) -> f64 {
         let rho_mean = 0.5 * (rhoi + rhoj);
-        let apart = if vdotr >= 0.0 { self.alpha } else { 0.0 };
-        apart * ((pi - pj).abs() / rho_mean).sqrt() / rho_mean
+        let jump = (pi - pj).abs();
+        if vdotr < 0.0 || jump == 0.0 {
+            return 0.0;
+        }
+        let weight = if self.pressure_jump_power > 0.0 {
+            (jump / (pi + pj)).powf(self.pressure_jump_power)
+        } else {
+            1.0
+        };
+        self.alpha * weight * (jump / rho_mean).sqrt() / rho_mean
+    }
+
+    /// dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) ḡ r, with ∇_i W_ij = ḡ dx (F44).
+    #[inline(always)]
+    pub fn heat(mi: f64, mj: f64, kappa: f64, ui: f64, uj: f64, gbar: f64, r: f64) -> f64 {
+        mi * mj * kappa * (ui - uj) * gbar * r
     }
 
     /// Whether conduction acts at all.
@@ -48,7 +72,10 @@ mod tests {
 
     #[test]
     fn the_switch_is_off_in_pressure_equilibrium_and_symmetric() {
-        let c = Conduction { alpha: 1.0 };
+        let c = Conduction {
+            alpha: 1.0,
+            pressure_jump_power: 0.0,
+        };
         // a contact in pressure equilibrium: densities 1 and 4, the same p
         assert_eq!(c.pair(0.6, 0.6, 1.0, 4.0, 0.0), 0.0);
         // across a jump: α sqrt(|Δp|/ρ̄)/ρ̄, the same both ways
@@ -58,6 +85,35 @@ mod tests {
         // at rest it acts; between approaching particles (a shock) it does not
         assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, 0.0), k);
         assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, -1e-9), 0.0);
-        assert!(!Conduction { alpha: 0.0 }.is_on());
+        assert!(!Conduction {
+            alpha: 0.0,
+            pressure_jump_power: 0.0
+        }
+        .is_on());
+    }
+
+    #[test]
+    fn the_pressure_jump_weight_spares_small_jumps_and_keeps_large_ones() {
+        let price = Conduction {
+            alpha: 8.0,
+            pressure_jump_power: 0.0,
+        };
+        let weighted = Conduction {
+            alpha: 8.0,
+            pressure_jump_power: 2.0,
+        };
+        let ratio = |pi: f64, pj: f64| {
+            weighted.pair(pi, pj, 1.0, 2.0, 0.0) / price.pair(pi, pj, 1.0, 2.0, 0.0)
+        };
+        // s = |Δp| / (p_i + p_j): 2% pressure noise is weighted by s² = 1e-4
+        assert!((ratio(1.02, 0.98) - 0.02f64.powi(2)).abs() < 1e-15);
+        // a blast beside cold gas, p 1e5 against 1e-5: s ≈ 1
+        assert!((ratio(1e5, 1e-5) - 1.0).abs() < 1e-9);
+        // symmetric bit for bit, and 0 in pressure equilibrium (no 0/0 when both p are 0)
+        assert_eq!(
+            weighted.pair(3.0, 0.5, 1.0, 2.0, 0.0),
+            weighted.pair(0.5, 3.0, 2.0, 1.0, 0.0)
+        );
+        assert_eq!(weighted.pair(0.0, 0.0, 1.0, 2.0, 0.0), 0.0);
     }
 }

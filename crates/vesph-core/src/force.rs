@@ -145,7 +145,7 @@ fn interact<const D: usize, L: PairLaw<D>>(
             // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction)
             let mj = p.mass[j];
             let kappa = conduction.pair(pi, p.pressure[j], rhoi, p.density[j], vdotr);
-            let exchange = mi * mj * kappa * (ui - p.thermal_energy[j] / mj) * gbar * r;
+            let exchange = Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r);
             heating += exchange;
             dissipative_heating += exchange;
         }

@@ -127,7 +127,10 @@ impl Default for Config {
                 alpha_min: f64::NAN,
                 decay_length: f64::NAN,
             },
-            conduction: Conduction { alpha: f64::NAN },
+            conduction: Conduction {
+                alpha: f64::NAN,
+                pressure_jump_power: f64::NAN,
+            },
             cfl: f64::NAN,
             fixed_dt: None,
             dt_max: f64::NAN,

@@ -1,7 +1,9 @@
 //! Conservation of the whole family's equations of motion: periodic boxes of
 //! randomly perturbed particles, a global fixed step, no viscosity, and
-//! artificial conduction on (α_u = 1, whatever the default): it exchanges
-//! energy between particles and must not spoil either conservation law.
+//! artificial conduction on in Price's unweighted form (α_u = 1, k = 0,
+//! whatever the default: the strongest exchange between these particles'
+//! small pressure differences): it exchanges energy between particles and
+//! must not spoil either conservation law.
 
 mod common;
 
@@ -19,6 +21,7 @@ fn config(scheme: SchemeChoice, dt: f64) -> Config {
     c.viscosity.beta = 0.0;
     c.viscosity.balsara = false;
     c.conduction.alpha = 1.0;
+    c.conduction.pressure_jump_power = 0.0;
     c.smoothing.tolerance = 1e-12;
     c.smoothing.max_iterations = 100;
     if let SchemeChoice::Volume(_) = c.scheme {

@@ -131,14 +131,20 @@ fn force_pass_conserves_momentum_to_round_off_with_viscosity_on() {
 /// antisymmetric, so the rate of change of the total energy,
 /// Σ_i (m_i v_i·a_i + dU_i/dt), vanishes to round-off. Conduction must act
 /// (hot particles lose heat to cold ones: the random energies ±20% make
-/// pressure differences), and it must exchange energy, not create it.
+/// pressure differences), and it must exchange energy, not create it. Both
+/// with Price's form (α_u = 1, k = 0) and with the default weight (α_u = 8,
+/// k = 2), which the ±20% differences turn down to a few per cent.
 #[test]
 fn force_pass_conserves_energy_to_round_off_with_conduction_on() {
-    for (name, scheme) in schemes() {
+    for ((name, scheme), (alpha, power)) in schemes()
+        .into_iter()
+        .flat_map(|s| [(s.clone(), (1.0, 0.0)), (s, (8.0, 2.0))])
+    {
         let volume = matches!(scheme, SchemeChoice::Volume(_));
         let rates = |alpha_u: f64| {
             let mut c = config(scheme.clone());
             c.conduction.alpha = alpha_u;
+            c.conduction.pressure_jump_power = power;
             let sim = Simulation::<3>::new(random_box(volume), c).unwrap();
             let p = &sim.parts;
             let work: Vec<f64> = (0..sim.len())
@@ -155,7 +161,8 @@ fn force_pass_conserves_energy_to_round_off_with_conduction_on() {
                 p.thermal_energy[..sim.len()].to_vec(),
             )
         };
-        let (work, heating, energy) = rates(1.0);
+        let name = format!("{name} (alpha_u {alpha}, k {power})");
+        let (work, heating, energy) = rates(alpha);
         let (_, adiabatic, _) = rates(0.0);
         let total: f64 = work.iter().chain(&heating).sum();
         let scale: f64 = work.iter().chain(&heating).map(|x| x.abs()).sum();
