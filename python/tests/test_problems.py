@@ -348,6 +348,11 @@ def test_sedov_metrics_on_the_exact_solution(dim, res, tol):
     assert m["density_l1"] == 0.0
     assert abs(m["shock_radius_error"]) < tol and abs(m["shell_shock_radius_error"]) < tol
     assert m["shell_density_l1"] < 0.05
+    # the shell radius, averaged over four origins of the shell edges, is what binning the exact
+    # profile gives (measured within 0.1% in 2-D, 0.4% in 3-D), though one origin alone can be off
+    # by up to half the spread (measured 0.7% in 2-D, 4.6% in 3-D at 32^3)
+    assert abs(m["shell_shock_radius_error"] - m["shell_shock_radius_binning_bias"]) < 0.005
+    assert 0 < m["shell_shock_radius_spread"] < 2 * tol
 
 
 def test_gresho_l1_is_zero_on_the_exact_field_and_scales_with_the_error():

@@ -132,7 +132,10 @@ def _sedov_case(dim: int, quick: tuple, full: tuple) -> Case:
                       "(problem.resolution; the 3-D default of vesph run is 16³, too coarse for this); pa "
                       "iterates y every step (its default). Shell radius: the outer half maximum of the mass "
                       "density of radial shells one lattice spacing wide (independent of each scheme's density "
-                      "estimate), against the self-similar radius.",
+                      "estimate), averaged over four origins of the shell edges (0, 1/4, 1/2, 3/4 of a "
+                      "spacing; with one origin the lattice planes alias into the shells: "
+                      "shell_shock_radius_spread), against the self-similar radius. "
+                      "shell_shock_radius_binning_bias is the same estimator on the exact profile.",
                 thresholds=[Threshold("abs_shell_shock_radius_error", "<", 0.05, EVERY,
                                       f"Sedov (1959) self-similar radius, ξ0 = {xi0} ({dim}-D, γ = 5/3); issue 13 "
                                       "item 3", "all"),

@@ -38,6 +38,10 @@ DEFAULT_RESOLUTION = {2: 48, 3: 16}
 DEPOSIT_SPACINGS = 2.0
 #: the density profile is compared with the exact one for r < L1_RADIUS * R_s
 L1_RADIUS = 1.2
+#: origins of the shell edges, in shell widths, over which the shell radius is averaged: with one
+#: origin the lattice's planes alias into the shells and the radius jumps by up to 3% of R_s
+#: between neighbouring times or settings at 32^3 (measured)
+SHELL_ORIGINS = (0.0, 0.25, 0.5, 0.75)
 
 DEFAULTS = {"hydro.gamma": 5.0 / 3.0, "time.end": 0.1, "problem.dim": 2, "problem.resolution": 0}
 
@@ -109,16 +113,21 @@ def radial_profile(arrays: dict, problem, t: float, bin_width=None):
     return centres, rho_bins, exact_bins, R
 
 
-def shell_profile(arrays: dict, problem, t: float, bin_width=None):
+def shell_profile(arrays: dict, problem, t: float, bin_width=None, origin=0.0):
     """Shells of width bin_width (default one lattice spacing) out to min(1.5 R_s, box half-width):
     centres, the mass density of each shell (the particle mass in it over its volume, independent of
-    the scheme's density estimate), the exact mass density averaged over the shell, and R_s."""
+    the scheme's density estimate), the exact mass density averaged over the shell, and R_s.
+
+    With 0 < origin < 1 the shells' edges sit at (origin + k) bin widths, behind an innermost
+    shell [0, origin) bin widths."""
     info = problem.info
     nu = problem.dim
     r = _radii(arrays, problem)
     R = _exact_radius(problem, t)
     dr = bin_width or info["spacing"]
-    edges = np.arange(0.0, min(1.5 * R, info["half_width"]) + 0.5 * dr, dr)
+    edges = np.arange(origin * dr, min(1.5 * R, info["half_width"]) + 0.5 * dr, dr)
+    if origin > 0:
+        edges = np.concatenate([[0.0], edges])
     edges = edges[edges <= info["half_width"] + 1e-12]
     mass = np.histogram(r, bins=edges, weights=np.asarray(arrays["masses"], dtype=float))[0]
     vol = np.diff(edges**nu) / nu  # in units of sigma_nu, as mass_inside
@@ -144,6 +153,12 @@ def _half_max_radius(c: np.ndarray, q: np.ndarray, rho0: float):
     return float(r_half), float(c[k]), float(q[k])
 
 
+def _finite_mean(values) -> float:
+    """The mean of the finite values (NaN if none: a blast too young to have a shell in any origin)."""
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
 def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
     """Shock radius and density-profile errors; R_s = xi0 (E t^2/rho0)^(1/(nu+2)) is the exact radius.
 
@@ -161,7 +176,11 @@ def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
     volume; this does not depend on how a scheme estimates density, which matters for DISPH, whose
     density of cold gas next to hot gas is far from the mass density):
 
-    - shell_shock_radius, shell_shock_radius_error: the same half-maximum estimator;
+    - shell_shock_radius, shell_shock_radius_error: the same half-maximum estimator, averaged over
+      the shell-edge origins SHELL_ORIGINS; shell_shock_radius_error_origin0 with the edges at
+      whole widths only; shell_shock_radius_spread, (largest - smallest over the origins) / R_s;
+      shell_shock_radius_binning_bias, the averaged estimator on the exact profile binned the
+      same way, over R_s, minus 1 (what the shells' width alone does);
     - shell_density_l1: mean over shells with centre < 1.2 R_s of |shell density - exact shell average|.
     """
     if time <= 0:
@@ -170,8 +189,15 @@ def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
     c, rho, exact, R = radial_profile(arrays, problem, time, bin_width)
     r_half, r_peak, peak = _half_max_radius(c, rho, rho0)
     sel = np.isfinite(rho) & (c < L1_RADIUS * R)
-    cs, rs, es, _ = shell_profile(arrays, problem, time, None if bin_width is None else 2 * bin_width)
-    s_half, _, _ = _half_max_radius(cs, rs, rho0)
+    shell_width = None if bin_width is None else 2 * bin_width
+    cs, rs, es, _ = shell_profile(arrays, problem, time, shell_width)
+    # the shells' half maximum for each origin of the shell edges, and on the exact profile
+    halves, exact_halves = [], []
+    for origin in SHELL_ORIGINS:
+        c_o, r_o, e_o, _ = shell_profile(arrays, problem, time, shell_width, origin)
+        halves.append(_half_max_radius(c_o, r_o, rho0)[0])
+        exact_halves.append(_half_max_radius(c_o, e_o, rho0)[0])
+    s_half = _finite_mean(halves)
     ssel = cs < L1_RADIUS * R
     return {
         "shock_radius": r_half,
@@ -183,5 +209,8 @@ def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
         "density_l1": float(np.mean(np.abs(rho[sel] - exact[sel]))),
         "shell_shock_radius": s_half,
         "shell_shock_radius_error": s_half / R - 1.0,
+        "shell_shock_radius_error_origin0": halves[0] / R - 1.0,
+        "shell_shock_radius_spread": (np.nanmax(halves) - np.nanmin(halves)) / R if np.isfinite(s_half) else s_half,
+        "shell_shock_radius_binning_bias": _finite_mean(exact_halves) / R - 1.0,
         "shell_density_l1": float(np.mean(np.abs(rs[ssel] - es[ssel]))),
     }
