@@ -40,17 +40,28 @@ impl Conduction {
     /// m_i m_j κ_ij (u_i - u_j) g r, and g < 0 takes energy from the hotter.
     #[inline(always)]
     pub fn pair(&self, pi: f64, pj: f64, rhoi: f64, rhoj: f64, vdotr: f64) -> f64 {
+        // branch-free for the force loop: receding pairs get 0 through `apart`, and p_i = p_j
+        // (both 0 included) through jump = 0. sqrt(|Δp|/ρ̄)/ρ̄ = sqrt(|Δp| ρ̄)/ρ̄², so that the
+        // default k = 2 takes one square root and one division (a power function would cost as
+        // much as the rest of the pair)
         let rho_mean = 0.5 * (rhoi + rhoj);
         let jump = (pi - pj).abs();
-        if vdotr < 0.0 || jump == 0.0 {
-            return 0.0;
-        }
-        let weight = if self.pressure_jump_power > 0.0 {
-            (jump / (pi + pj)).powf(self.pressure_jump_power)
+        let apart = if vdotr >= 0.0 { self.alpha } else { 0.0 };
+        let root = (jump * rho_mean).sqrt();
+        let rho2 = rho_mean * rho_mean;
+        let k = self.pressure_jump_power;
+        let (numerator, denominator) = if k == 2.0 {
+            let sum = pi + pj;
+            (jump * jump * root, sum * sum * rho2)
+        } else if k == 0.0 {
+            (root, rho2)
         } else {
-            1.0
+            (
+                (jump / (pi + pj).max(f64::MIN_POSITIVE)).powf(k) * root,
+                rho2,
+            )
         };
-        self.alpha * weight * (jump / rho_mean).sqrt() / rho_mean
+        apart * numerator / denominator.max(f64::MIN_POSITIVE)
     }
 
     /// dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) ḡ r, with ∇_i W_ij = ḡ dx (F44).
