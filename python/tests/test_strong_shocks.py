@@ -52,7 +52,7 @@ def test_noh_completes_and_its_post_shock_state_is_near_the_exact_one(scheme):
 def test_conduction_brings_the_noh_pressure_of_disph_within_ten_percent():
     # DISPH's pressure behind the Noh shock is 15% low without conduction. With the default
     # conduction (alpha_u = 8, k = 2) it is within the issue's 10% of Noh's exact 16/3 at the
-    # issue's resolution, 50 (measured -8.1%), and at 30 it is closer than without conduction
+    # issue's resolution, 50 (measured -8.2%), and at 30 it is closer than without conduction
     # (measured -15.4% off, -10.5% on)
     errors = {}
     for name, resolution, sets in (("off", 30, {"conduction_alpha": 0.0}), ("default", 30, {}),

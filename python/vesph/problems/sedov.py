@@ -39,8 +39,8 @@ DEPOSIT_SPACINGS = 2.0
 #: the density profile is compared with the exact one for r < L1_RADIUS * R_s
 L1_RADIUS = 1.2
 #: origins of the shell edges, in shell widths, over which the shell radius is averaged: with one
-#: origin the lattice's planes alias into the shells and the radius jumps by up to 3% of R_s
-#: between neighbouring times or settings at 32^3 (measured)
+#: origin the lattice's planes alias into the shells: moving the edges by a quarter width moves the
+#: radius by up to 5% of R_s at 32^3 (measured)
 SHELL_ORIGINS = (0.0, 0.25, 0.5, 0.75)
 
 DEFAULTS = {"hydro.gamma": 5.0 / 3.0, "time.end": 0.1, "problem.dim": 2, "problem.resolution": 0}
@@ -190,14 +190,13 @@ def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
     r_half, r_peak, peak = _half_max_radius(c, rho, rho0)
     sel = np.isfinite(rho) & (c < L1_RADIUS * R)
     shell_width = None if bin_width is None else 2 * bin_width
-    cs, rs, es, _ = shell_profile(arrays, problem, time, shell_width)
     # the shells' half maximum for each origin of the shell edges, and on the exact profile
-    halves, exact_halves = [], []
-    for origin in SHELL_ORIGINS:
-        c_o, r_o, e_o, _ = shell_profile(arrays, problem, time, shell_width, origin)
-        halves.append(_half_max_radius(c_o, r_o, rho0)[0])
-        exact_halves.append(_half_max_radius(c_o, e_o, rho0)[0])
+    profiles = [shell_profile(arrays, problem, time, shell_width, origin) for origin in SHELL_ORIGINS]
+    halves = [_half_max_radius(c, r, rho0)[0] for c, r, _, _ in profiles]
+    exact_halves = [_half_max_radius(c, e, rho0)[0] for c, _, e, _ in profiles]
+    cs, rs, es, _ = profiles[0]  # edges at whole widths
     s_half = _finite_mean(halves)
+    spread = float(np.nanmax(halves) - np.nanmin(halves)) / R if np.isfinite(s_half) else s_half
     ssel = cs < L1_RADIUS * R
     return {
         "shock_radius": r_half,
@@ -210,7 +209,7 @@ def metrics(arrays: dict, time: float, problem, bin_width=None) -> dict:
         "shell_shock_radius": s_half,
         "shell_shock_radius_error": s_half / R - 1.0,
         "shell_shock_radius_error_origin0": halves[0] / R - 1.0,
-        "shell_shock_radius_spread": (np.nanmax(halves) - np.nanmin(halves)) / R if np.isfinite(s_half) else s_half,
+        "shell_shock_radius_spread": spread,
         "shell_shock_radius_binning_bias": _finite_mean(exact_halves) / R - 1.0,
         "shell_density_l1": float(np.mean(np.abs(rs[ssel] - es[ssel]))),
     }
