@@ -36,7 +36,7 @@ def main(problem, dim, resolution, scheme, steps, out):
     if os.environ.get("INDIVIDUAL_STEPS"):
         extra["individual_steps"] = True
     if os.environ.get("DISSIPATION_SWITCHES"):
-        # conduction and the time-dependent viscosity, both off by default
+        # the time-dependent viscosity (off by default) and conduction at Price's strength, not the default 8
         extra.update(conduction_alpha=1.0, viscosity_time_dependent=True)
     if problem == "strip":
         sim = strip(resolution, scheme=name, threads=1, **extra)
