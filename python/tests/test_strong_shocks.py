@@ -72,3 +72,29 @@ def test_the_sedov_shell_in_2d_is_within_five_percent_of_the_self_similar_radius
     m = vesph.problems.metrics("sedov", sim.engine.arrays(), sim.time, sim.problem)
     assert abs(m["shell_shock_radius_error"]) < 0.05, m["shell_shock_radius_error"]
     assert abs(drift) < 1e-3
+
+
+@pytest.mark.parametrize("scheme", ["ssph", "disph", "pa:0.1", "pa:0.25", "pa:0.5", "volume"])
+def test_the_3d_blast_shocks_every_particle_it_has_passed(scheme):
+    # Inside the shock every gas element has been shocked: Sedov's (1959) solution has u >= 2.4
+    # everywhere inside 0.8 R_s at t = 0.1, against the background 1.5e-5. A particle left at the
+    # background u is one the blast passed through. In pa and volume, h comes from the number
+    # density, and a cold particle beside the hot gas has V = Z/y up to 1e4 times below m/n: with
+    # rho = m/V in the viscosity and conduction it felt neither, and before they used the density of
+    # h (formulations.md section 5) 152 of the 312 particles inside 0.8 R_s kept their initial u
+    # (pa 0.5 at 16^3; pa 0.25: u/u_exact down to 2e-7). Measured now: 0.027 (volume) to 0.13
+    # (pa 0.25). The threshold, 1/100 of the exact u, separates shocked from never-shocked by 4
+    # orders of magnitude
+    name, _, alpha = scheme.partition(":")
+    extra = {"scheme.alpha": float(alpha)} if alpha else {}
+    sim = vesph.Simulation.from_problem("sedov", dim=3, resolution=16, scheme=name, threads=1, **extra)
+    sim.run(until=0.1)
+    arrays = sim.engine.arrays()
+    x = np.asarray(arrays["positions"])
+    r = np.sqrt((x**2).sum(axis=1))
+    m = vesph.problems.metrics("sedov", arrays, sim.time, sim.problem)
+    inner = r < 0.8 * m["shock_radius_exact"]
+    exact = sim.problem.reference(x[inner], sim.time)["u"]
+    ratio = np.asarray(arrays["internal_energies"])[inner] / exact
+    assert inner.sum() > 50 and ratio.min() > 1e-2, (int(inner.sum()), float(ratio.min()))
+

@@ -18,7 +18,8 @@
 //! (F44)). Across a shock every pair approaches, so conduction does not
 //! preheat the gas ahead of it (in the spirit of SPHENIX, Borrow et al.
 //! 2022, which turns conduction down where viscosity is strong). Density in
-//! it is ρ = m/V.
+//! it is ρ_h = m (η/h)^D, as in the viscosity
+//! (`crate::viscosity::smoothing_length_density`).
 
 /// Parameters of the conduction.
 #[derive(Clone, Copy, Debug)]

@@ -18,7 +18,7 @@ use crate::conduction::Conduction;
 use crate::geometry::{dot, sub, Vector};
 use crate::kernel::Kernel;
 use crate::particles::Particles;
-use crate::viscosity::Viscosity;
+use crate::viscosity::{smoothing_length_density, Viscosity};
 
 /// What the pass produced for one owned particle.
 #[derive(Clone, Copy, Debug)]
@@ -84,6 +84,7 @@ fn interact<const D: usize, L: PairLaw<D>>(
         viscosity: visc,
         conduction,
         inv_support,
+        density_scale,
         ..
     } = *pass;
     let (xi, vi) = (p.position[i], p.velocity[i]);
@@ -98,7 +99,10 @@ fn interact<const D: usize, L: PairLaw<D>>(
             neighbours.push((j as u32, r2));
         }
     });
-    let (ci, rhoi, fi) = (p.sound_speed[i], p.density[i], p.balsara[i]);
+    // the dissipation terms see the density each particle's smoothing length stands for
+    // (crate::viscosity::smoothing_length_density), not m/V
+    let rho_h = |j: usize| smoothing_length_density::<D>(p.mass[j], inv_support[j], density_scale);
+    let (ci, rhoi, fi) = (p.sound_speed[i], rho_h(i), p.balsara[i]);
     let alphai = p.viscosity_alpha[i];
     let (pi, ui) = (p.pressure[i], p.thermal_energy[i] / mi);
     let conducting = conduction.is_on();
@@ -115,6 +119,7 @@ fn interact<const D: usize, L: PairLaw<D>>(
         let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
         let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
         let (mut c, mut e) = law.pair(p, i, j, gi, gj);
+        let rhoj = rho_h(j);
         let vij = sub(&vi, &p.velocity[j]);
         let vdotr = dot(&vij, &dx);
         let gbar = 0.5 * (gi + gj);
@@ -125,7 +130,7 @@ fn interact<const D: usize, L: PairLaw<D>>(
             ci,
             p.sound_speed[j],
             rhoi,
-            p.density[j],
+            rhoj,
             fi,
             p.balsara[j],
             alphai,
@@ -144,7 +149,7 @@ fn interact<const D: usize, L: PairLaw<D>>(
         if conducting {
             // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction)
             let mj = p.mass[j];
-            let kappa = conduction.pair(pi, p.pressure[j], rhoi, p.density[j], vdotr);
+            let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
             let exchange = Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r);
             heating += exchange;
             dissipative_heating += exchange;
@@ -220,6 +225,9 @@ pub struct ForcePass<'a, const D: usize> {
     pub conduction: &'a Conduction,
     /// 1/H_j for every entry
     pub inv_support: &'a [f64],
+    /// (η γ_K)^D ([`crate::viscosity::density_scale`]), for the dissipation's
+    /// density ρ_h ([`crate::viscosity::smoothing_length_density`])
+    pub density_scale: f64,
     /// the owned particles to compute (distinct indices)
     pub active: &'a [u32],
     /// their result arrays, from [`Outputs::of`] on `parts`

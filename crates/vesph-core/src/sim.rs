@@ -602,6 +602,7 @@ impl<const D: usize> Simulation<D> {
             viscosity: &self.config.viscosity,
             conduction: &self.config.conduction,
             inv_support: &self.inv_support,
+            density_scale: crate::viscosity::density_scale(self.config.smoothing.eta, gamma_k, D),
             active: &self.active,
             out: &out,
         };

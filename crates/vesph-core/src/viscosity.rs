@@ -1,7 +1,29 @@
 //! Artificial viscosity: Monaghan (1997) signal-velocity form with the
 //! Balsara (1995) switch, shared by every scheme, and optionally the
 //! time-dependent strength of Cullen & Dehnen (2010, MNRAS 408, 669).
-//! Density in it is ρ = m/V.
+//! The density in it is the one the particle's smoothing length stands for,
+//! ρ_h = m (η/h)^D ([`smoothing_length_density`]), not the scheme's m/V.
+
+/// The density that particle i's smoothing length stands for,
+/// ρ_h,i = m_i (η/h_i)^D, which the dissipation terms (viscosity (F41) and
+/// conduction (F44)) use (formulations.md §5). Where h follows the volume,
+/// h = η V^(1/D) (ssph, disph: the smoothing pass), this is m/V to the h
+/// tolerance. Where h follows the number density, h = η n^(-1/D) (pa,
+/// volume: (F40)), it is m n, while m/V can be 10⁴ times larger: a cold
+/// particle beside hot gas has a tiny V = Z/y but keeps its neighbours in
+/// its kernel, and with ρ = m/V it would feel almost none of the viscosity
+/// (Π ∝ 1/ρ̄) as a blast ran over it. Evaluated from the support H = γ_K h
+/// as `scale` m / H^D, with `scale` = [`density_scale`] = (η γ_K)^D.
+#[inline(always)]
+pub fn smoothing_length_density<const D: usize>(mass: f64, inv_support: f64, scale: f64) -> f64 {
+    scale * mass * inv_support.powi(D as i32)
+}
+
+/// (η γ_K)^D, the scale of [`smoothing_length_density`] for the kernel's
+/// support ratio γ_K = H/h.
+pub fn density_scale(eta: f64, support_ratio: f64, dim: usize) -> f64 {
+    (eta * support_ratio).powi(dim as i32)
+}
 
 /// Parameters of the viscosity.
 #[derive(Clone, Copy, Debug)]

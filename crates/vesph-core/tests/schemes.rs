@@ -11,6 +11,7 @@ use vesph_core::scheme::{
     PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver, ZUpdate,
 };
 use vesph_core::sim::{Config, InitialState, Simulation};
+use vesph_core::viscosity::{density_scale, smoothing_length_density};
 
 fn sci(v: &[f64]) -> String {
     v.iter()
@@ -51,6 +52,30 @@ fn pa_config(alpha: f64, solver: PaSolver, relaxation: Relaxation) -> Config {
     }
 }
 
+/// |x_i - x_j| by the minimum image: enough here, where supports are far below half the box.
+fn min_image_distance<const D: usize>(b: &SimBox<D>, xi: &[f64; D], xj: &[f64; D]) -> f64 {
+    let mut r2 = 0.0;
+    for a in 0..D {
+        let mut d = (xi[a] - xj[a]).abs();
+        d = d.min(b.length(a) - d);
+        r2 += d * d;
+    }
+    r2.sqrt()
+}
+
+/// A simulation of `ic` with `scheme` and every other setting at its default, on 2 threads.
+fn with_defaults<const D: usize>(ic: InitialState<D>, scheme: SchemeChoice) -> Simulation<D> {
+    Simulation::<D>::new(
+        ic,
+        Config {
+            scheme,
+            threads: 2,
+            ..Config::default()
+        },
+    )
+    .unwrap()
+}
+
 /// Σ_j V_j W_ij - 1 recomputed from the particle data, independently of the solver.
 fn residuals<const D: usize>(sim: &Simulation<D>) -> Vec<f64> {
     let p = &sim.parts;
@@ -61,14 +86,7 @@ fn residuals<const D: usize>(sim: &Simulation<D>) -> Vec<f64> {
         .map(|i| {
             let mut s = 0.0;
             for j in 0..n {
-                // minimum image is enough: supports are far below half the box
-                let mut r2 = 0.0;
-                for a in 0..D {
-                    let mut d = (p.position[i][a] - p.position[j][a]).abs();
-                    d = d.min(b.length(a) - d);
-                    r2 += d * d;
-                }
-                let r = r2.sqrt();
+                let r = min_image_distance(b, &p.position[i], &p.position[j]);
                 s += p.volume[j] * 0.5 * (k.w(r, p.h[i]) + k.w(r, p.h[j]));
             }
             s - 1.0
@@ -244,16 +262,10 @@ fn newton_reaches_the_fixed_point_of_the_log_iteration_in_a_few_steps() {
 #[test]
 fn pa_with_alpha_one_reproduces_disph_to_round_off() {
     let run = |scheme: SchemeChoice| {
-        let ic = common::perturbed_lattice::<2>(16, 0.3, 0.5, 0.5, 11);
-        let mut sim = Simulation::<2>::new(
-            ic,
-            Config {
-                scheme,
-                threads: 2,
-                ..Config::default()
-            },
-        )
-        .unwrap();
+        let mut sim = with_defaults(
+            common::perturbed_lattice::<2>(16, 0.3, 0.5, 0.5, 11),
+            scheme,
+        );
         for _ in 0..30 {
             sim.step(f64::INFINITY).unwrap();
         }
@@ -506,4 +518,41 @@ fn projected_sor_keeps_volumes_above_the_floor_where_the_exact_solve_goes_negati
     }
     eprintln!("{at_floor} of {} particles at the floor", p.n_owned);
     assert!(at_floor > 0, "the bound must be active here");
+}
+
+#[test]
+fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
+    // the dissipation's density ρ_h = m (η/h)^D (formulations.md §5): ssph and disph solve
+    // h = η V^(1/D), so ρ_h = m/V to the h tolerance (1e-6 by default); pa and volume take
+    // h = η n^(-1/D) (F40), so ρ_h is the kernel's m n = Σ_j m_j W_ij (equal masses), which their
+    // m/V need not be
+    let schemes = [
+        ("ssph", SchemeChoice::Ssph),
+        ("disph", SchemeChoice::Disph),
+        ("pa", SchemeChoice::PressurePower(PaSettings::default())),
+        ("volume", SchemeChoice::Volume(VolumeSettings::default())),
+    ];
+    for (name, scheme) in schemes {
+        let sim = with_defaults(common::perturbed_lattice::<2>(12, 0.3, 0.5, 0.8, 5), scheme);
+        let (p, k, b) = (&sim.parts, &sim.kernel, &sim.sim_box);
+        let (eta, gamma_k) = (sim.config.smoothing.eta, k.support_ratio());
+        let scale = density_scale(eta, gamma_k, 2);
+        let mut worst = 0.0f64;
+        for i in 0..p.n_owned {
+            let rho_h = smoothing_length_density::<2>(p.mass[i], 1.0 / (gamma_k * p.h[i]), scale);
+            let want = if name == "ssph" || name == "disph" {
+                p.mass[i] / p.volume[i]
+            } else {
+                (0..p.n_owned)
+                    .map(|j| {
+                        let r = min_image_distance(b, &p.position[i], &p.position[j]);
+                        p.mass[j] * k.w(r, p.h[i])
+                    })
+                    .sum()
+            };
+            worst = worst.max((rho_h / want - 1.0).abs());
+        }
+        eprintln!("{name}: rho_h against its density, {worst:.1e}");
+        assert!(worst < 1e-5, "{name}: rho_h off by {worst:e}");
+    }
 }
