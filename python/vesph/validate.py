@@ -107,8 +107,8 @@ def _riemann_case(test: int) -> Case:
 
     t = TESTS[test]
     plateau = test in (1, 3, 4)
-    return Case("riemann", 1, (400,), (400,), name=f"riemann-1d-test{test}", options={"test": test},
-                schemes=EVERY, pa_evolve=False, columns=TUBE_COLUMNS,
+    return Case("riemann", 1, (400,), (200, 400), name=f"riemann-1d-test{test}", options={"test": test},
+                schemes=EVERY, pa_evolve=False, columns=TUBE_COLUMNS, order_metric="l1_rho",
                 setup=f"Toro's test {test} ({t.about}): (ρ, v, P) = ({t.left.rho:g}, {t.left.v:g}, {t.left.p:g} | "
                       f"{t.right.rho:g}, {t.right.v:g}, {t.right.p:g}), γ = 1.4, t = {t.t_end:g}, in the "
                       "riemann problem's long periodic tube, 400 particles per unit length left (the default); "
@@ -126,6 +126,7 @@ def _riemann_case(test: int) -> Case:
 def _sedov_case(dim: int, quick: tuple, full: tuple) -> Case:
     xi0 = {2: 1.15379, 3: 1.15167}[dim]
     return Case("sedov", dim, quick, full, figure="radial", schemes=EVERY, pa_evolve=False,
+                order_metric="shell_density_l1",
                 setup=f"E = 1, shared equally by the {12 if dim == 2 else 32} particles within 2 spacings of the "
                       "origin (as in SWIFT's SedovBlast examples), in ρ0 = 1, P0 = 1e-5, γ = 5/3, "
                       f"{dim}-D, {'48²' if dim == 2 else '32³'} particles "
@@ -151,9 +152,11 @@ SUITE = [
                      Threshold("l1_v", "<", 0.02, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
                      Threshold("l1_p", "<", 0.01, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
                      Threshold("l1_rho", "<", 0.03, ("volume",), M + " (0.019)")]),
-    Case("sod", 3, (16,), (32, 64), figure="tube", setup="The 3-D Sod tube on lattices, cross-section 16 left "
+    Case("sod", 3, (16,), (16, 32, 64), figure="tube", order_metric="l1_rho",
+         setup="The 3-D Sod tube on lattices, cross-section 16 left "
          "spacings, binned along x.", thresholds=[Threshold("l1_rho", "<", 0.07, ALL, M + " (0.043-0.049)")]),
     Case("strong-shock", 1, (400,), (400, 800), schemes=EVERY, pa_evolve=False, columns=TUBE_COLUMNS,
+         order_metric="l1_rho",
          setup="Toro's test 3 (1, 0, 1000 | 1, 0, 0.01), γ = 1.4, t = 0.012, in the -1 < x < 1 tube (the seam's "
          "waves reach |x| < 0.5 at t = 0.0134); pa iterates y every step (its default). The plateaus are the "
          "star regions either side of the contact (star_right: the shell between contact and shock).",
@@ -163,16 +166,19 @@ SUITE = [
                                "(Toro 2009), to 8 unshocked spacings at 400", "all"),
                      _pa_iterations()]),
     *(_riemann_case(test) for test in (1, 2, 3, 4, 5)),
-    Case("contact", 1, (100,), (100, 200), end_quick=0.5, figure="tube", setup="A density jump of 4 at "
+    Case("contact", 1, (100,), (100, 200), end_quick=0.5, figure="tube", order_metric="pressure_blip",
+         setup="A density jump of 4 at "
          "uniform pressure P0 = 1, at rest; metric: the pressure blip max|P - P0|/P0 near the contacts. In 1-D "
          "about 4 neighbours meet a spacing jump of 4, so every scheme keeps a blip.",
          thresholds=[Threshold("pressure_blip", "<", 0.45, DI, M + " (0.29-0.37; ssph 0.49)"),
                      Threshold("pressure_blip", "<", 0.6, ("ssph",), M)]),
-    Case("contact", 2, (32,), (64,), end_quick=0.5, figure="map", setup="The 2-D contact: a density jump of 4 "
+    Case("contact", 2, (32,), (32, 64), end_quick=0.5, figure="map", order_metric="pressure_blip",
+         setup="The 2-D contact: a density jump of 4 "
          "at uniform pressure, at rest.",
          thresholds=[Threshold("pressure_blip", "<", 0.25, DI, M + " (0.16-0.20)"),
                      Threshold("pressure_blip", "<", 0.45, ("ssph",), M + " (0.36)")]),
-    Case("square", 2, (32,), (64,), end_quick=1.0, end_full=8.0, figure="map", setup="Saitoh & Makino (2013): "
+    Case("square", 2, (32,), (32, 64), end_quick=1.0, end_full=8.0, figure="map", order_metric="pressure_spread",
+         setup="Saitoh & Makino (2013): "
          "ρ = 4 inside |x|, |y| < 0.25, 1 outside, P = 2.5, γ = 5/3, equal masses; quick mode stops at t = 1. "
          "squareness is 1 for the initial square and 0 for a disc.",
          thresholds=[Threshold("squareness", ">", 0.5, DI, M + " (0.67-1.02; ssph -0.13); Saitoh & Makino "
@@ -189,6 +195,7 @@ SUITE = [
          setup="The Gresho–Chan vortex, ρ = 1; L1 of v_φ against the steady profile (quick mode: t = 0.5).",
          thresholds=[Threshold("vphi_l1", "<", 0.15, ALL, M + " (0.09-0.12)")]),
     Case("noh", 2, (50,), (50, 100), figure="radial", schemes=EVERY, pa_evolve=False,
+         order_metric="post_shock_density_error",
          setup="Noh's implosion, v = -r̂, ρ0 = 1, P0 = 1e-6, γ = 5/3, t = 0.6 (shock at r = 0.2), 50 particles "
          "per unit length (the default); post-shock means over 0.05 < r < 0.8 R_s. pa iterates y every step "
          "(its default).",
@@ -303,7 +310,8 @@ def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, pr
 
 
 def convergence_order(records: list, metric: str) -> Optional[float]:
-    pts = sorted((r["resolution"], r["metrics"].get(metric)) for r in records if r["metrics"].get(metric))
+    # the order of the error's magnitude (a signed error such as Noh's post-shock one may flip sign)
+    pts = sorted((r["resolution"], abs(r["metrics"][metric])) for r in records if r["metrics"].get(metric))
     if len(pts) < 2:
         return None
     (n0, e0), (n1, e1) = pts[-2], pts[-1]
