@@ -526,13 +526,22 @@ fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
     // h = η V^(1/D), so ρ_h = m/V to the h tolerance (1e-6 by default); pa and volume take
     // h = η n^(-1/D) (F40), so ρ_h is the kernel's m n = Σ_j m_j W_ij (equal masses), which their
     // m/V need not be
+    // (name, scheme, whether its h follows V)
     let schemes = [
-        ("ssph", SchemeChoice::Ssph),
-        ("disph", SchemeChoice::Disph),
-        ("pa", SchemeChoice::PressurePower(PaSettings::default())),
-        ("volume", SchemeChoice::Volume(VolumeSettings::default())),
+        ("ssph", SchemeChoice::Ssph, true),
+        ("disph", SchemeChoice::Disph, true),
+        (
+            "pa",
+            SchemeChoice::PressurePower(PaSettings::default()),
+            false,
+        ),
+        (
+            "volume",
+            SchemeChoice::Volume(VolumeSettings::default()),
+            false,
+        ),
     ];
-    for (name, scheme) in schemes {
+    for (name, scheme, h_follows_v) in schemes {
         let sim = with_defaults(common::perturbed_lattice::<2>(12, 0.3, 0.5, 0.8, 5), scheme);
         let (p, k, b) = (&sim.parts, &sim.kernel, &sim.sim_box);
         let (eta, gamma_k) = (sim.config.smoothing.eta, k.support_ratio());
@@ -540,7 +549,7 @@ fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
         let mut worst = 0.0f64;
         for i in 0..p.n_owned {
             let rho_h = smoothing_length_density::<2>(p.mass[i], 1.0 / (gamma_k * p.h[i]), scale);
-            let want = if name == "ssph" || name == "disph" {
+            let want = if h_follows_v {
                 p.mass[i] / p.volume[i]
             } else {
                 (0..p.n_owned)
