@@ -322,17 +322,8 @@ impl<const D: usize> CellGrid<D> {
                 row = row * self.dims[k] + c[k];
             }
             f(row * self.dims[0], &c);
-            let mut k = 1;
-            loop {
-                if k >= D {
-                    return;
-                }
-                c[k] += 1;
-                if c[k] <= last[k] {
-                    break;
-                }
-                c[k] = first[k];
-                k += 1;
+            if !advance(&mut c, first, last, 1) {
+                return;
             }
         }
     }
@@ -360,5 +351,346 @@ impl<const D: usize> CellGrid<D> {
     /// True when the grid has no cells.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+}
+
+/// The cells of a grid in pair tasks, for pair loops that update both
+/// particles of a pair (Newton's third law) without locks and in one fixed
+/// order. A task is a block of `2 reach` cells along each axis, laid on the
+/// shared frame's coordinates; it runs its cells in index order, and the
+/// task of cell A writes A and the cells after it within `reach` cells along
+/// every axis (see [`CellGrid::for_each_forward_run`]). Blocks are coloured by
+/// the parity of their coordinates, so the footprints of one colour's tasks
+/// are disjoint and they may run together; the colours run one after
+/// another. Every particle then receives its pair terms in the same order
+/// whatever the threads or ranks, because the blocks, colours and cell order
+/// come from the frame, which every rank shares.
+#[derive(Clone, Debug, Default)]
+pub struct PairSchedule {
+    /// the non-empty cells, task by task
+    cells: Vec<u32>,
+    /// each task's cells: a range of `cells`
+    tasks: Vec<(u32, u32)>,
+    /// start of each colour's tasks in `tasks`; length colours + 1
+    starts: Vec<usize>,
+    reach: usize,
+}
+
+impl PairSchedule {
+    /// Lays the non-empty cells of `grid` into tasks, for pairs up to `reach`
+    /// cells apart along each axis.
+    pub fn build<const D: usize>(&mut self, grid: &CellGrid<D>, reach: usize) {
+        let reach = reach.max(1);
+        self.reach = reach;
+        // blocks of 2 reach cells: footprints [bB - R, bB + B - 1 + R] of blocks two apart are disjoint
+        let edge = 2 * reach as i64;
+        let (mut block_lo, mut blocks) = ([0i64; D], [0usize; D]);
+        for k in 0..D {
+            block_lo[k] = grid.first[k].div_euclid(edge);
+            let hi = (grid.first[k] + grid.dims[k] as i64 - 1).div_euclid(edge);
+            blocks[k] = (hi - block_lo[k] + 1) as usize;
+        }
+        self.cells.clear();
+        self.tasks.clear();
+        self.starts.clear();
+        self.starts.push(0);
+        for colour in 0..1usize << D {
+            for_each_index(&[0; D], &blocks.map(|b| b - 1), |b| {
+                if (0..D).any(|k| ((block_lo[k] + b[k] as i64) & 1) as usize != (colour >> k) & 1) {
+                    return;
+                }
+                // the block's cells in this grid, clipped to it
+                let (mut lo, mut hi) = ([0usize; D], [0usize; D]);
+                for k in 0..D {
+                    let start = (block_lo[k] + b[k] as i64) * edge - grid.first[k];
+                    lo[k] = start.max(0) as usize;
+                    hi[k] = ((start + edge - 1) as usize).min(grid.dims[k] - 1);
+                }
+                let begin = self.cells.len();
+                for_each_index(&lo, &hi, |c| {
+                    let cell = grid.index_of(c);
+                    if grid.offsets[cell + 1] > grid.offsets[cell] {
+                        self.cells.push(cell as u32);
+                    }
+                });
+                if self.cells.len() > begin {
+                    self.tasks.push((begin as u32, self.cells.len() as u32));
+                }
+            });
+            self.starts.push(self.tasks.len());
+        }
+    }
+
+    /// The largest offset, in cells along one axis, of a pair the tasks cover.
+    pub fn reach(&self) -> usize {
+        self.reach
+    }
+
+    /// The colours in their order, each the tasks that may run together.
+    pub fn colours(&self) -> impl Iterator<Item = &[(u32, u32)]> {
+        self.starts.windows(2).map(|w| &self.tasks[w[0]..w[1]])
+    }
+
+    /// The cells of a task, in the order it runs them.
+    pub fn cells(&self, task: (u32, u32)) -> &[u32] {
+        &self.cells[task.0 as usize..task.1 as usize]
+    }
+}
+
+/// Calls `f(c)` for every index `lo <= c <= hi` (componentwise), the last
+/// axis slowest, as cells are numbered.
+fn for_each_index<const D: usize>(
+    lo: &[usize; D],
+    hi: &[usize; D],
+    mut f: impl FnMut(&[usize; D]),
+) {
+    let mut c = *lo;
+    loop {
+        f(&c);
+        if !advance(&mut c, lo, hi, 0) {
+            return;
+        }
+    }
+}
+
+/// Steps the index `c` to the next one inside `lo..=hi` over axes
+/// `from..D`, the lowest of them fastest; false once past the last.
+#[inline(always)]
+fn advance<const D: usize>(
+    c: &mut [usize; D],
+    lo: &[usize; D],
+    hi: &[usize; D],
+    from: usize,
+) -> bool {
+    for k in from..D {
+        c[k] += 1;
+        if c[k] <= hi[k] {
+            return true;
+        }
+        c[k] = lo[k];
+    }
+    false
+}
+
+impl<const D: usize> CellGrid<D> {
+    /// The coordinates of cell `c` in this grid.
+    #[inline]
+    pub fn coords(&self, mut c: usize) -> [usize; D] {
+        let mut out = [0; D];
+        for k in 0..D {
+            out[k] = c % self.dims[k];
+            c /= self.dims[k];
+        }
+        out
+    }
+
+    /// The index of the cell at coordinates `c` in this grid.
+    #[inline]
+    pub fn index_of(&self, c: &[usize; D]) -> usize {
+        (0..D).rev().fold(0, |idx, k| idx * self.dims[k] + c[k])
+    }
+
+    /// The slots `a..b` of cell `c`'s entries in [`Self::slots`].
+    #[inline]
+    pub fn cell_slots(&self, c: usize) -> (usize, usize) {
+        (self.offsets[c], self.offsets[c + 1])
+    }
+
+    /// The entries in cell order (each cell's by particle ID).
+    #[inline]
+    pub fn slots(&self) -> &[u32] {
+        &self.members
+    }
+
+    /// The entries of a pair task's far side: calls `run(a, b)` for runs of
+    /// slots of the cells after `cell` (in index order) at most `reach` cells
+    /// away along every axis that can hold a j with r_ij < max(H_i, H_j) for
+    /// a point `x` of `cell` with support `own_support` (H_i). The cells
+    /// before `cell` reach it through their own tasks, and `cell` itself is
+    /// the caller's. Needs `set_supports`.
+    #[inline]
+    pub fn for_each_forward_run<F: FnMut(usize, usize)>(
+        &self,
+        cell: usize,
+        x: &Vector<D>,
+        own_support: f64,
+        reach: usize,
+        mut run: F,
+    ) {
+        let c = self.coords(cell);
+        let radius = own_support.max(self.max_support);
+        let uniform = self.max_support <= 1.25 * own_support;
+        // the box of cells around x that the radius can reach, within `reach` of `cell`
+        let (mut lo, mut hi) = ([0usize; D], [0usize; D]);
+        for k in 0..D {
+            lo[k] = self.coord(x[k] - radius, k).max(c[k].saturating_sub(reach));
+            hi[k] = self.coord(x[k] + radius, k).min(c[k] + reach);
+        }
+        let radius2 = radius * radius;
+        // rows along axis 0, over axes 1..D from the top axis down (the cell index order)
+        let mut r = lo;
+        loop {
+            // is this row after cell's row, the same row, or before it?
+            let order = (1..D).rev().map(|k| r[k].cmp(&c[k])).find(|o| o.is_ne());
+            let start0 = match order {
+                None => c[0] + 1,
+                Some(std::cmp::Ordering::Greater) => lo[0],
+                Some(_) => usize::MAX,
+            };
+            if start0 <= hi[0] {
+                let mut rest = 0.0;
+                for k in 1..D {
+                    rest += self.axis_gap(x[k], r[k], k).powi(2);
+                }
+                if rest < radius2 {
+                    let mut row = 0;
+                    for k in (1..D).rev() {
+                        row = row * self.dims[k] + r[k];
+                    }
+                    let row = row * self.dims[0];
+                    if uniform {
+                        run(self.offsets[row + start0], self.offsets[row + hi[0] + 1]);
+                    } else {
+                        for c0 in start0..=hi[0] {
+                            let cell = row + c0;
+                            let reach = own_support.max(self.cell_support[cell]);
+                            let g = self.axis_gap(x[0], c0, 0);
+                            if g * g + rest < reach * reach {
+                                run(self.offsets[cell], self.offsets[cell + 1]);
+                            }
+                        }
+                    }
+                }
+            }
+            if !advance(&mut r, &lo, &hi, 1) {
+                return;
+            }
+        }
+    }
+
+    /// The largest support radius recorded by `set_supports`.
+    pub fn max_support(&self) -> f64 {
+        self.max_support
+    }
+
+    /// The cells' edge length.
+    pub fn cell_size(&self) -> f64 {
+        self.frame.size
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use super::*;
+
+    /// Points in the unit box with support radii spread over a factor `spread`
+    /// (a small generator: the points need no statistical quality).
+    fn cloud<const D: usize>(n: usize, spread: f64) -> (Vec<Vector<D>>, Vec<f64>) {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let points = (0..n).map(|_| std::array::from_fn(|_| next())).collect();
+        // about ten neighbours inside the smallest supports
+        let base = 0.6 * (16.0 / n as f64).powf(1.0 / D as f64);
+        let support = (0..n)
+            .map(|_| base * (1.0 + (spread - 1.0) * next()))
+            .collect();
+        (points, support)
+    }
+
+    /// Every pair with r < max(H_i, H_j) is offered to exactly one task, once,
+    /// and the cells one colour's tasks write never overlap: the two facts the
+    /// force pass's Newton's-third-law loop rests on. Cells a half, a third
+    /// and a fifth of the largest support, uniform and spread supports.
+    fn check_pairs<const D: usize>(n: usize, spread: f64, cells_per_support: f64) {
+        let (points, support) = cloud::<D>(n, spread);
+        let ids: Vec<u64> = (0..n as u64).collect();
+        let max_support = support.iter().fold(0.0f64, |a, &b| a.max(b));
+        let mut grid = CellGrid::default();
+        grid.build(
+            &points,
+            &ids,
+            CellFrame::around(&points, max_support / cells_per_support),
+        );
+        let inv: Vec<f64> = support.iter().map(|h| 1.0 / h).collect();
+        grid.set_supports(&inv);
+        let reach = (max_support / grid.cell_size()).ceil() as usize;
+        let mut schedule = PairSchedule::default();
+        schedule.build(&grid, reach);
+        let slots = grid.slots();
+        let mut offered: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut tasks_of_cell = vec![0usize; grid.len()];
+        for colour in schedule.colours() {
+            // which task of this colour wrote each cell
+            let mut writer: HashMap<usize, usize> = HashMap::new();
+            for (t, &task) in colour.iter().enumerate() {
+                for &cell in schedule.cells(task) {
+                    let cell = cell as usize;
+                    tasks_of_cell[cell] += 1;
+                    let (a, b) = grid.cell_slots(cell);
+                    for s in a..b {
+                        let i = slots[s] as usize;
+                        let mut offer = |j: usize| {
+                            *offered.entry((i.min(j), i.max(j))).or_default() += 1;
+                            let cj = grid.cell_of[j] as usize;
+                            let w = *writer.entry(cj).or_insert(t);
+                            assert_eq!(w, t, "cell {cj} written by two tasks of one colour");
+                        };
+                        slots[s + 1..b].iter().for_each(|&j| offer(j as usize));
+                        grid.for_each_forward_run(
+                            cell,
+                            &points[i],
+                            support[i],
+                            schedule.reach(),
+                            |x, y| {
+                                slots[x..y].iter().for_each(|&j| offer(j as usize));
+                            },
+                        );
+                    }
+                }
+            }
+        }
+        for c in 0..grid.len() {
+            let (a, b) = grid.cell_slots(c);
+            assert_eq!(
+                tasks_of_cell[c],
+                (b > a) as usize,
+                "cell {c} in {} tasks",
+                tasks_of_cell[c]
+            );
+        }
+        assert!(offered.values().all(|&k| k == 1), "a pair offered twice");
+        let mut pairs = 0;
+        for i in 0..n {
+            for j in i + 1..n {
+                let r2: f64 = (0..D).map(|k| (points[i][k] - points[j][k]).powi(2)).sum();
+                if r2 < support[i].max(support[j]).powi(2) {
+                    pairs += 1;
+                    assert!(
+                        offered.contains_key(&(i, j)),
+                        "pair ({i}, {j}) never offered"
+                    );
+                }
+            }
+        }
+        assert!(
+            pairs > 4 * n,
+            "only {pairs} pairs: the test exercises too little"
+        );
+    }
+
+    #[test]
+    fn every_pair_meets_one_task_once_and_one_colour_writes_each_cell_once() {
+        for (spread, cells) in [(1.0, 2.0), (1.0, 3.0), (4.0, 2.0), (4.0, 5.0)] {
+            check_pairs::<1>(300, spread, cells);
+            check_pairs::<2>(600, spread, cells);
+            check_pairs::<3>(1500, spread, cells);
+        }
     }
 }

@@ -1,54 +1,26 @@
 //! The force and heating pass, shared by the whole family.
 //!
-//! One gather loop over each owned particle's neighbours (owned and ghost)
-//! assembles, for the pair (i, j): the kernel gradients at h_i and h_j, the
-//! scheme's pressure term (its [`PairLaw`], which sits with the scheme:
-//! [`crate::scheme::VolumeElementLaw`] for the notes' form,
-//! `GradHLaw` in `scheme/ssph.rs`) and the artificial viscosity. Every
-//! pair coefficient is symmetric in i and j bit for bit, so the force j
-//! exerts on i is exactly minus the force i exerts on j: momentum is
-//! conserved to round-off.
+//! Each pair (i, j) of entries (owned and ghost) with r < max(H_i, H_j) is
+//! visited once, by the pair task of the cell that comes first, and both
+//! particles get their share (Newton's third law): the kernel gradients at
+//! h_i and h_j, the scheme's pressure term (its [`PairLaw`], which sits with
+//! the scheme: [`crate::scheme::VolumeElementLaw`] for the notes' form,
+//! `GradHLaw` in `scheme/ssph.rs`), the artificial viscosity and conduction.
+//! Every pair coefficient is symmetric in i and j bit for bit, so the force
+//! j exerts on i is exactly minus the force i exerts on j: momentum is
+//! conserved to round-off. A ghost's share is dropped: its own rank (or, for
+//! a periodic image, its source's pair with the image of i) gives it.
 
 use std::cell::RefCell;
 
 use rayon::prelude::*;
 
-use crate::cells::CellGrid;
+use crate::cells::{CellGrid, PairSchedule};
 use crate::conduction::Conduction;
 use crate::geometry::{dot, sub, Vector};
 use crate::kernel::Kernel;
 use crate::particles::Particles;
 use crate::viscosity::{smoothing_length_density, Viscosity};
-
-/// What the pass produced for one owned particle.
-#[derive(Clone, Copy, Debug)]
-pub struct ForceResult<const D: usize> {
-    /// dv/dt from pressure and viscosity
-    pub acceleration: Vector<D>,
-    /// dU/dt
-    pub heating: f64,
-    /// the dissipative part of `heating` (viscosity and conduction)
-    pub dissipative_heating: f64,
-    /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the symmetrised kernel
-    pub div_v_volume: f64,
-    /// max(2 c_i, max_j v_sig_ij): the largest signal velocity, for the time step
-    pub signal_velocity: f64,
-    /// neighbours that interacted
-    pub interactions: u32,
-}
-
-impl<const D: usize> Default for ForceResult<D> {
-    fn default() -> Self {
-        ForceResult {
-            acceleration: [0.0; D],
-            heating: 0.0,
-            dissipative_heating: 0.0,
-            div_v_volume: 0.0,
-            signal_velocity: 0.0,
-            interactions: 0,
-        }
-    }
-}
 
 /// A pair law: the pressure part of a pair interaction, the one thing a
 /// scheme says about its forces. It may read any particle field except the
@@ -60,6 +32,15 @@ impl<const D: usize> Default for ForceResult<D> {
 pub trait PairLaw<const D: usize>: Sync {
     /// (c, e) for the pair; c must be symmetric in i, j bit for bit.
     fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64);
+
+    /// (c, e_i, e_j): c and each side's e, each with the bits `pair` gives
+    /// from that side. A law may override this to share the work.
+    #[inline(always)]
+    fn pair_both(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64, f64) {
+        let (c, ei) = self.pair(p, i, j, gi, gj);
+        let (_, ej) = self.pair(p, j, i, gj, gi);
+        (c, ei, ej)
+    }
 }
 
 thread_local! {
@@ -67,16 +48,41 @@ thread_local! {
     static NEIGHBOURS: RefCell<Vec<(u32, f64)>> = const { RefCell::new(Vec::new()) };
 }
 
-/// The gather loop for owned particle `i`, in two phases: first the
-/// neighbours with r < max(H_i, H_j) are collected (the branchy part), then
-/// the pair terms are summed over them without data-dependent branches.
+/// What one pair gives one of its particles, to be added to its sums.
+#[derive(Clone, Copy)]
+struct Share<const D: usize> {
+    /// m dv/dt
+    force: Vector<D>,
+    heating: f64,
+    dissipative_heating: f64,
+    div_v_volume: f64,
+}
+
+impl<const D: usize> Default for Share<D> {
+    fn default() -> Self {
+        Share {
+            force: [0.0; D],
+            heating: 0.0,
+            dissipative_heating: 0.0,
+            div_v_volume: 0.0,
+        }
+    }
+}
+
+/// The pair task of one cell: every pair (i, j) with i in `cell` and j in
+/// `cell` after it or in the cells after `cell` (see
+/// [`CellGrid::for_each_forward_run`]) is evaluated once, and both sides that
+/// receive forces get their share. For each i, first the partners with
+/// r < max(H_i, H_j) are collected (the branchy part), then the pair terms are
+/// summed over them without data-dependent branches in the arithmetic.
+/// Returns the pair interactions counted from each receiving side.
 #[inline(always)]
-fn interact<const D: usize, L: PairLaw<D>>(
-    i: usize,
+fn cell_task<const D: usize, L: PairLaw<D>>(
+    cell: usize,
     pass: &ForcePass<'_, D>,
     law: &L,
     neighbours: &mut Vec<(u32, f64)>,
-) -> ForceResult<D> {
+) -> u64 {
     let ForcePass {
         parts: p,
         grid,
@@ -85,89 +91,116 @@ fn interact<const D: usize, L: PairLaw<D>>(
         conduction,
         inv_support,
         density_scale,
+        is_active,
+        schedule,
+        out,
         ..
     } = *pass;
-    let (xi, vi) = (p.position[i], p.velocity[i]);
-    let (inv_i, mi) = (inv_support[i], p.mass[i]);
-    neighbours.clear();
-    grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
-        let dx = sub(&xi, &p.position[j]);
-        let r2 = dot(&dx, &dx);
-        // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out i itself
-        let inv_min = inv_i.min(inv_support[j]);
-        if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
-            neighbours.push((j as u32, r2));
-        }
-    });
+    let n_owned = p.n_owned;
+    let receives = |j: usize| j < n_owned && is_active[j];
     // the dissipation terms see the density each particle's smoothing length stands for
     // (crate::viscosity::smoothing_length_density), not m/V
     let rho_h = |j: usize| smoothing_length_density::<D>(p.mass[j], inv_support[j], density_scale);
-    let (ci, rhoi, fi) = (p.sound_speed[i], rho_h(i), p.balsara[i]);
-    let alphai = p.viscosity_alpha[i];
-    let (pi, ui) = (p.pressure[i], p.thermal_energy[i] / mi);
     let conducting = conduction.is_on();
-    let mut force = [0.0; D];
-    let mut heating = 0.0;
-    let mut dissipative_heating = 0.0;
-    let mut divergence = 0.0;
-    let mut vsig_max = 2.0 * ci;
-    for &(j, r2) in neighbours.iter() {
-        let j = j as usize;
-        let dx = sub(&xi, &p.position[j]);
-        let r = r2.sqrt();
-        let rinv = 1.0 / r;
-        let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
-        let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
-        let (mut c, mut e) = law.pair(p, i, j, gi, gj);
-        let rhoj = rho_h(j);
-        let vij = sub(&vi, &p.velocity[j]);
-        let vdotr = dot(&vij, &dx);
-        let gbar = 0.5 * (gi + gj);
-        divergence -= p.volume[j] * gbar * vdotr;
-        let (pi_ij, vsig) = visc.pair(
-            vdotr,
-            rinv,
-            ci,
-            p.sound_speed[j],
-            rhoi,
-            rhoj,
-            fi,
-            p.balsara[j],
-            alphai,
-            p.viscosity_alpha[j],
-        );
-        // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
-        // (Π_ij = 0 for receding pairs, so this adds nothing there)
-        let q = mi * p.mass[j] * pi_ij * gbar;
-        c += q;
-        e += 0.5 * q;
-        dissipative_heating += 0.5 * q * vdotr;
-        for k in 0..D {
-            force[k] -= c * dx[k];
+    let slots = grid.slots();
+    let (first, end) = grid.cell_slots(cell);
+    let mut interactions = 0u64;
+    for s in first..end {
+        let i = slots[s] as usize;
+        let (xi, vi) = (p.position[i], p.velocity[i]);
+        let (inv_i, mi) = (inv_support[i], p.mass[i]);
+        let receives_i = receives(i);
+        neighbours.clear();
+        let mut test = |j: usize| {
+            let dx = sub(&xi, &p.position[j]);
+            let r2 = dot(&dx, &dx);
+            // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out duplicates
+            let inv_min = inv_i.min(inv_support[j]);
+            if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 && (receives_i || receives(j)) {
+                neighbours.push((j as u32, r2));
+            }
+        };
+        for &j in &slots[s + 1..end] {
+            test(j as usize);
         }
-        heating += e * vdotr;
-        if conducting {
-            // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction)
-            let mj = p.mass[j];
-            let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
-            let exchange = Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r);
-            heating += exchange;
-            dissipative_heating += exchange;
+        grid.for_each_forward_run(cell, &xi, 1.0 / inv_i, schedule.reach(), |a, b| {
+            for &j in &slots[a..b] {
+                test(j as usize);
+            }
+        });
+        let (ci, rhoi, fi) = (p.sound_speed[i], rho_h(i), p.balsara[i]);
+        let (alphai, vol_i) = (p.viscosity_alpha[i], p.volume[i]);
+        let (pi, ui) = (p.pressure[i], p.thermal_energy[i] / mi);
+        let mut own = Share::<D>::default();
+        let mut vsig_i = 0.0f64;
+        for &(j, r2) in neighbours.iter() {
+            let j = j as usize;
+            let dx = sub(&xi, &p.position[j]);
+            let r = r2.sqrt();
+            let rinv = 1.0 / r;
+            let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
+            let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
+            // c for both, and each side's heating coefficient, as each side's own gather gives them
+            let (mut c, mut ei, mut ej) = law.pair_both(p, i, j, gi, gj);
+            let (mj, rhoj) = (p.mass[j], rho_h(j));
+            let vij = sub(&vi, &p.velocity[j]);
+            let vdotr = dot(&vij, &dx);
+            let gbar = 0.5 * (gi + gj);
+            let (pi_ij, vsig) = visc.pair(
+                vdotr,
+                rinv,
+                ci,
+                p.sound_speed[j],
+                rhoi,
+                rhoj,
+                fi,
+                p.balsara[j],
+                alphai,
+                p.viscosity_alpha[j],
+            );
+            // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
+            // (Π_ij = 0 for receding pairs, so this adds nothing there); the same for j,
+            // with v_ji·dx_ji = v_ij·dx_ij
+            let q = mi * mj * pi_ij * gbar;
+            c += q;
+            ei += 0.5 * q;
+            ej += 0.5 * q;
+            let viscous = 0.5 * q * vdotr;
+            // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction);
+            // j's exchange is exactly minus i's
+            let exchange = if conducting {
+                let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
+                Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r)
+            } else {
+                0.0
+            };
+            for k in 0..D {
+                own.force[k] -= c * dx[k];
+            }
+            own.heating += ei * vdotr + exchange;
+            own.dissipative_heating += viscous + exchange;
+            own.div_v_volume -= p.volume[j] * gbar * vdotr;
+            vsig_i = vsig_i.max(vsig);
+            if receives(j) {
+                let mut theirs = Share::<D>::default();
+                for k in 0..D {
+                    theirs.force[k] = c * dx[k];
+                }
+                theirs.heating = ej * vdotr - exchange;
+                theirs.dissipative_heating = viscous - exchange;
+                theirs.div_v_volume = -(vol_i * gbar * vdotr);
+                // SAFETY: j lies in this task's footprint, which no other task of the colour writes
+                unsafe { out.add(j, &theirs, vsig) };
+                interactions += 1;
+            }
         }
-        vsig_max = vsig_max.max(vsig);
+        if receives_i {
+            // SAFETY: i lies in this task's own cell
+            unsafe { out.add(i, &own, vsig_i) };
+            interactions += neighbours.len() as u64;
+        }
     }
-    let mut acceleration = [0.0; D];
-    for k in 0..D {
-        acceleration[k] = force[k] / mi;
-    }
-    ForceResult {
-        acceleration,
-        heating,
-        dissipative_heating,
-        div_v_volume: divergence,
-        signal_velocity: vsig_max,
-        interactions: neighbours.len() as u32,
-    }
+    interactions
 }
 
 /// Where the pass writes each active particle's results: straight into the
@@ -196,15 +229,50 @@ impl<const D: usize> Outputs<D> {
         }
     }
 
+    /// Starts particle `i`'s sums: zero, and the signal velocity at its floor 2 c_i.
+    ///
     /// # Safety
     /// `i` is an owned particle no other task writes, and the pass reads none of these fields.
-    unsafe fn write(&self, i: usize, r: &ForceResult<D>) {
+    unsafe fn reset(&self, i: usize, sound_speed: f64) {
         unsafe {
-            *self.acceleration.add(i) = r.acceleration;
-            *self.heating.add(i) = r.heating;
-            *self.dissipative_heating.add(i) = r.dissipative_heating;
-            *self.div_v_volume.add(i) = r.div_v_volume;
-            *self.signal_velocity.add(i) = r.signal_velocity;
+            *self.acceleration.add(i) = [0.0; D];
+            *self.heating.add(i) = 0.0;
+            *self.dissipative_heating.add(i) = 0.0;
+            *self.div_v_volume.add(i) = 0.0;
+            *self.signal_velocity.add(i) = 2.0 * sound_speed;
+        }
+    }
+
+    /// Adds a pair's share to particle `i` (its force into the acceleration
+    /// slot, divided by the mass at the end of the pass).
+    ///
+    /// # Safety
+    /// As [`Self::reset`].
+    #[inline(always)]
+    unsafe fn add(&self, i: usize, s: &Share<D>, signal_velocity: f64) {
+        unsafe {
+            let a = &mut *self.acceleration.add(i);
+            for k in 0..D {
+                a[k] += s.force[k];
+            }
+            *self.heating.add(i) += s.heating;
+            *self.dissipative_heating.add(i) += s.dissipative_heating;
+            *self.div_v_volume.add(i) += s.div_v_volume;
+            let v = &mut *self.signal_velocity.add(i);
+            *v = v.max(signal_velocity);
+        }
+    }
+
+    /// Turns particle `i`'s summed force into its acceleration.
+    ///
+    /// # Safety
+    /// As [`Self::reset`].
+    unsafe fn finish(&self, i: usize, mass: f64) {
+        unsafe {
+            let a = &mut *self.acceleration.add(i);
+            for k in 0..D {
+                a[k] /= mass;
+            }
         }
     }
 }
@@ -230,23 +298,52 @@ pub struct ForcePass<'a, const D: usize> {
     pub density_scale: f64,
     /// the owned particles to compute (distinct indices)
     pub active: &'a [u32],
+    /// which owned particles are active (the same set as `active`)
+    pub is_active: &'a [bool],
+    /// the pair tasks' cells in colour order, built on `grid`
+    pub schedule: &'a PairSchedule,
     /// their result arrays, from [`Outputs::of`] on `parts`
     pub out: &'a Outputs<D>,
 }
 
 impl<const D: usize> ForcePass<'_, D> {
     /// Computes accelerations, dU/dt and signal velocities of the active
-    /// particles with pair law `law`; returns the pair interactions.
+    /// particles with pair law `law`; returns the pair interactions (each
+    /// counted once for every active particle of the pair).
+    ///
+    /// Each pair is evaluated once and gives both its particles their share
+    /// (the tasks of [`PairSchedule`], colour after colour). Every term
+    /// is the one a gather from either side computes, bit for bit, so the
+    /// force j exerts on i is exactly minus the force i exerts on j, and each
+    /// particle receives its terms in one order fixed by the cells and the
+    /// particle IDs: the same bits on any number of threads or ranks.
     pub fn run<L: PairLaw<D>>(&self, law: &L) -> u64 {
-        self.active
-            .par_iter()
-            .map(|&i| {
-                let r = NEIGHBOURS.with(|b| interact(i as usize, self, law, &mut b.borrow_mut()));
-                // SAFETY: the indices in `active` are distinct owned particles, and
-                // the pass reads none of the fields written
-                unsafe { self.out.write(i as usize, &r) };
-                r.interactions as u64
-            })
-            .sum()
+        let p = self.parts;
+        self.active.par_iter().for_each(|&i| {
+            // SAFETY: the indices in `active` are distinct owned particles, and
+            // the pass reads none of the fields written
+            unsafe { self.out.reset(i as usize, p.sound_speed[i as usize]) }
+        });
+        let mut interactions = 0;
+        for colour in self.schedule.colours() {
+            interactions += colour
+                .par_iter()
+                .map(|&task| {
+                    NEIGHBOURS.with(|b| {
+                        let b = &mut b.borrow_mut();
+                        let cells = self.schedule.cells(task);
+                        cells
+                            .iter()
+                            .map(|&c| cell_task(c as usize, self, law, b))
+                            .sum::<u64>()
+                    })
+                })
+                .sum::<u64>();
+        }
+        self.active.par_iter().for_each(|&i| {
+            // SAFETY: as above
+            unsafe { self.out.finish(i as usize, p.mass[i as usize]) }
+        });
+        interactions
     }
 }

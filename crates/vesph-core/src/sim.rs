@@ -21,7 +21,7 @@ use individual::LimiterScratch;
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::cells::{self, CellFrame, CellGrid};
+use crate::cells::{self, CellFrame, CellGrid, PairSchedule};
 use crate::comm::{order_free_sums, Comm, Serial};
 use crate::conduction::Conduction;
 use crate::domain::Domain;
@@ -220,6 +220,8 @@ pub struct Simulation<const D: usize> {
     scheme: Box<dyn Scheme<D>>,
     ghosts: GhostLayer<D>,
     grid: CellGrid<D>,
+    /// the force pass's cell tasks in colour order, on `grid`
+    schedule: PairSchedule,
     /// 1/H of every entry, for the force pass
     inv_support: Vec<f64>,
     /// the owned particles the next force pass computes (all with a global step)
@@ -319,6 +321,7 @@ impl<const D: usize> Simulation<D> {
             config,
             ghosts: GhostLayer::with_comm(comm.clone()),
             grid: CellGrid::default(),
+            schedule: PairSchedule::default(),
             inv_support: Vec::with_capacity(n),
             active: Vec::with_capacity(n),
             is_active: Vec::with_capacity(n),
@@ -594,6 +597,9 @@ impl<const D: usize> Simulation<D> {
         self.inv_support
             .extend(self.parts.h.iter().map(|h| 1.0 / (gamma_k * h)));
         self.grid.set_supports(&self.inv_support);
+        // pairs reach as far as the largest support over every rank's particles
+        let reach = (self.max_support() / self.grid.cell_size() * (1.0 + 1e-9)).ceil();
+        self.schedule.build(&self.grid, reach as usize);
         let out = force::Outputs::of(&mut self.parts);
         let pass = force::ForcePass {
             parts: &self.parts,
@@ -604,6 +610,8 @@ impl<const D: usize> Simulation<D> {
             inv_support: &self.inv_support,
             density_scale: crate::viscosity::density_scale(self.config.smoothing.eta, gamma_k, D),
             active: &self.active,
+            is_active: &self.is_active,
+            schedule: &self.schedule,
             out: &out,
         };
         let scheme = &self.scheme;

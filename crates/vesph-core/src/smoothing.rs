@@ -68,6 +68,9 @@ pub struct SmoothingReport {
 #[derive(Clone, Copy, Debug)]
 pub struct Reach(pub f64);
 
+/// The candidates' radius over the support radius.
+const CANDIDATE_SLACK: f64 = 1.02;
+
 thread_local! {
     /// candidate neighbours (index, r) of the particle being solved
     static CANDIDATES: RefCell<Vec<(u32, f64)>> = const { RefCell::new(Vec::new()) };
@@ -157,8 +160,10 @@ fn solve_one<const D: usize>(
             return Err(Error::ghosts_too_narrow(gamma_k * h));
         }
         if gamma_k * h > radius {
-            // (re)gather candidates with some slack
-            radius = 1.1 * gamma_k * h;
+            // (re)gather candidates with some slack: h moves by far less than 2% in a
+            // step, and a candidate beyond the support adds exactly zero to every sum,
+            // so the slack changes no bit, only how many candidates each sum visits
+            radius = CANDIDATE_SLACK * gamma_k * h;
             let radius2 = radius * radius;
             cands.clear();
             grid.for_each_candidate(&xi, radius, |j| {

@@ -45,6 +45,15 @@ impl<const D: usize> PairLaw<D> for VolumeElementLaw {
             p.pressure[i] * vv * g,
         )
     }
+
+    #[inline(always)]
+    fn pair_both(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64, f64) {
+        // the bits of `pair` from either side: V_j V_i = V_i V_j, g_j + g_i = g_i + g_j
+        let g = 0.5 * (gi + gj);
+        let vv = p.volume[i] * p.volume[j];
+        let (pi, pj) = (p.pressure[i], p.pressure[j]);
+        ((pi + pj) * vv * g, pi * vv * g, pj * vv * g)
+    }
 }
 
 /// The scheme's report on one volume pass.

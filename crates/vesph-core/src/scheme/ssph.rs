@@ -53,4 +53,13 @@ impl<const D: usize> PairLaw<D> for GradHLaw {
         let mm = p.mass[i] * p.mass[j];
         (mm * (ai * gi + aj * gj), mm * ai * gi)
     }
+
+    #[inline(always)]
+    fn pair_both(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64, f64) {
+        // the bits of `pair` from either side: m_j m_i = m_i m_j, and the sum commutes
+        let ai = p.grad_h[i] * p.pressure[i] / (p.density[i] * p.density[i]);
+        let aj = p.grad_h[j] * p.pressure[j] / (p.density[j] * p.density[j]);
+        let mm = p.mass[i] * p.mass[j];
+        (mm * (ai * gi + aj * gj), mm * ai * gi, mm * aj * gj)
+    }
 }
