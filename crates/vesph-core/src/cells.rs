@@ -9,6 +9,8 @@
 //! the rank holds besides them and however its arrays are ordered, so every
 //! sum over neighbours has the same bits on any number of ranks.
 
+use rayon::prelude::*;
+
 use crate::geometry::Vector;
 
 /// Where the cell boundaries lie: cell c along axis k spans
@@ -65,6 +67,22 @@ pub fn bounds<const D: usize>(points: &[Vector<D>]) -> (Vector<D>, Vector<D>) {
         }
     }
     (lo, hi)
+}
+
+/// A slice's start shared between tasks that each touch their own part of it.
+#[derive(Clone, Copy)]
+struct SharedSlice(*mut u32);
+
+// SAFETY: only used for disjoint ranges (see `CellGrid::build`)
+unsafe impl Send for SharedSlice {}
+unsafe impl Sync for SharedSlice {}
+
+impl SharedSlice {
+    /// The address of element `k` (a method, so that closures capture the whole wrapper).
+    fn at(self, k: usize) -> *mut u32 {
+        // SAFETY: k lies inside the slice the pointer came from
+        unsafe { self.0.add(k) }
+    }
 }
 
 /// floor(t) as an integer, without a libm call (saturating; NaN gives 0).
@@ -140,7 +158,11 @@ impl<const D: usize> CellGrid<D> {
 
         let mut cell_of = std::mem::take(&mut self.cell_of);
         cell_of.clear();
-        cell_of.extend(points.iter().map(|x| self.cell_index(x) as u32));
+        cell_of.resize(n, 0);
+        cell_of
+            .par_iter_mut()
+            .zip(points.par_iter())
+            .for_each(|(c, x)| *c = self.cell_index(x) as u32);
         self.cell_of = cell_of;
         self.offsets.clear();
         self.offsets.resize(ncells + 1, 0);
@@ -163,8 +185,14 @@ impl<const D: usize> CellGrid<D> {
         }
         self.offsets[0] = 0;
         // the order within a cell is the particles' own, not this rank's indices
-        for c in 0..ncells {
-            self.members[self.offsets[c]..self.offsets[c + 1]].sort_unstable_by(|&a, &b| {
+        let members = SharedSlice(self.members.as_mut_ptr());
+        let offsets = &self.offsets;
+        (0..ncells).into_par_iter().for_each(|c| {
+            let (a, b) = (offsets[c], offsets[c + 1]);
+            // SAFETY: the cells' ranges of `members` are disjoint, and nothing else
+            // touches `members` meanwhile
+            let cell = unsafe { std::slice::from_raw_parts_mut(members.at(a), b - a) };
+            cell.sort_unstable_by(|&a, &b| {
                 let (a, b) = (a as usize, b as usize);
                 ids[a].cmp(&ids[b]).then_with(|| {
                     (0..D)
@@ -173,7 +201,7 @@ impl<const D: usize> CellGrid<D> {
                         .unwrap_or(std::cmp::Ordering::Equal)
                 })
             });
-        }
+        });
     }
 
     /// The frame's cell coordinate of `x` along axis k.

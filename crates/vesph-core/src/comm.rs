@@ -5,6 +5,8 @@
 //! `comm_mpi::Mpi` (cargo feature `mpi`) runs the same operations over MPI.
 //! Passes and schemes call these without knowing how many ranks there are.
 
+use rayon::prelude::*;
+
 /// The operations a pass may ask of the other ranks.
 pub trait Comm: Send + Sync {
     /// This process's rank, in `0..size()`.
@@ -114,19 +116,30 @@ fn times_power_of_two(x: f64, s: i32) -> f64 {
 pub fn order_free_sums<const K: usize>(
     comm: &dyn Comm,
     n: usize,
-    term: impl Fn(usize) -> [f64; K],
+    term: impl Fn(usize) -> [f64; K] + Sync,
 ) -> [f64; K] {
-    let mut largest = [0.0f64; K];
-    for i in 0..n {
-        for (l, t) in largest.iter_mut().zip(term(i)) {
-            // a NaN term must not vanish into the maximum: it makes the quantity non-finite
-            *l = if t.is_finite() {
-                l.max(t.abs())
-            } else {
-                f64::INFINITY
-            };
-        }
-    }
+    // both passes reduce by operations that do not depend on the order (a
+    // maximum, integer sums), so the threads may split the terms as they like
+    let mut largest = (0..n)
+        .into_par_iter()
+        .fold(
+            || [0.0f64; K],
+            |mut largest, i| {
+                for (l, t) in largest.iter_mut().zip(term(i)) {
+                    // a NaN term must not vanish into the maximum: it makes the quantity non-finite
+                    *l = if t.is_finite() {
+                        l.max(t.abs())
+                    } else {
+                        f64::INFINITY
+                    };
+                }
+                largest
+            },
+        )
+        .reduce(
+            || [0.0f64; K],
+            |a, b| std::array::from_fn(|k| a[k].max(b[k])),
+        );
     comm.max(&mut largest);
     // 2^s puts the largest term just below 2^(126 - TERM_COUNT_BITS)
     let scale: [i32; K] = std::array::from_fn(|k| {
@@ -137,16 +150,27 @@ pub fn order_free_sums<const K: usize>(
         };
         126 - TERM_COUNT_BITS - e
     });
-    let mut acc = [0i128; K];
-    for i in 0..n {
-        for (k, t) in term(i).into_iter().enumerate() {
-            // truncation of an exactly scaled value: the same integer on every
-            // rank (a quantity with a non-finite term is summed plainly below)
-            if largest[k].is_finite() {
-                acc[k] += times_power_of_two(t, scale[k]) as i128;
-            }
-        }
-    }
+    // x 2^s as x 2^(s/2) 2^(s - s/2) (`times_power_of_two`), the factors computed once
+    let factors: [(f64, f64); K] = std::array::from_fn(|k| {
+        let half = scale[k] / 2;
+        (2f64.powi(half), 2f64.powi(scale[k] - half))
+    });
+    let mut acc = (0..n)
+        .into_par_iter()
+        .fold(
+            || [0i128; K],
+            |mut acc, i| {
+                for (k, t) in term(i).into_iter().enumerate() {
+                    // truncation of an exactly scaled value: the same integer on every
+                    // rank (a quantity with a non-finite term is summed plainly below)
+                    if largest[k].is_finite() {
+                        acc[k] += (t * factors[k].0 * factors[k].1) as i128;
+                    }
+                }
+                acc
+            },
+        )
+        .reduce(|| [0i128; K], |a, b| std::array::from_fn(|k| a[k] + b[k]));
     if comm.is_parallel() {
         let mask = (1i128 << LIMB_BITS) - 1;
         let mut words = vec![0.0; K * LIMBS];

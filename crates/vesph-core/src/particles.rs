@@ -239,12 +239,27 @@ macro_rules! particle_fields {
             }
 
             /// Makes every field a copy of `other`'s, reusing this one's
-            /// storage (no allocation once it has held as many entries).
+            /// storage (no allocation once it has held as many entries). Once
+            /// the storage suffices, the fields are copied side by side on the
+            /// current thread pool (allocating from several threads at once
+            /// would spread the arrays over the allocator's per-thread arenas).
             pub fn copy_from(&mut self, other: &Self) {
                 self.n_owned = other.n_owned;
-                $( self.$sf.clone_from(&other.$sf); )*
-                $( self.$cf.clone_from(&other.$cf); )*
-                $( self.$of.clone_from(&other.$of); )*
+                let fits = true
+                    $( && self.$sf.capacity() >= other.$sf.len() )*
+                    $( && self.$cf.capacity() >= other.$cf.len() )*
+                    $( && self.$of.capacity() >= other.$of.len() )*;
+                if !fits {
+                    $( self.$sf.clone_from(&other.$sf); )*
+                    $( self.$cf.clone_from(&other.$cf); )*
+                    $( self.$of.clone_from(&other.$of); )*
+                    return;
+                }
+                rayon::scope(|s| {
+                    $( s.spawn(|_| self.$sf.clone_from(&other.$sf)); )*
+                    $( s.spawn(|_| self.$cf.clone_from(&other.$cf)); )*
+                    $( s.spawn(|_| self.$of.clone_from(&other.$of)); )*
+                });
             }
 
             /// Replaces the field called `name` by `column`; gives the column

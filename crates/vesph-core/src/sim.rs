@@ -522,7 +522,9 @@ impl<const D: usize> Simulation<D> {
                 .build(&mut self.parts, &self.sim_box, margin, depth);
             // cells of half a support: a query visits ~2.3x fewer candidates than with whole supports
             let frame = self.cell_frame(0.5 * margin / 1.1);
-            self.grid.build(&self.parts.position, &self.parts.id, frame);
+            let (grid, parts) = (&mut self.grid, &self.parts);
+            self.pool
+                .install(|| grid.build(&parts.position, &parts.id, frame));
             self.timings.neighbours += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
             let mut pass = VolumePass {
@@ -768,7 +770,7 @@ impl<const D: usize> Simulation<D> {
     /// Saves what a step changes (see [`RestorePoint`]).
     fn save_restore_point(&mut self) {
         let r = &mut self.restore_point;
-        r.parts.copy_from(&self.parts);
+        self.pool.install(|| r.parts.copy_from(&self.parts));
         (r.time, r.steps, r.dt_next) = (self.time, self.steps, self.dt_next);
         r.last_volume_report = self.last_volume_report;
         r.scheme_state = self.scheme.state();
@@ -780,7 +782,7 @@ impl<const D: usize> Simulation<D> {
     /// Puts back the state [`Self::save_restore_point`] saved.
     fn restore(&mut self) {
         let r = &mut self.restore_point;
-        self.parts.copy_from(&r.parts);
+        self.pool.install(|| self.parts.copy_from(&r.parts));
         (self.time, self.steps, self.dt_next) = (r.time, r.steps, r.dt_next);
         self.last_volume_report = r.last_volume_report;
         self.scheme.set_state(&r.scheme_state);
@@ -848,17 +850,19 @@ impl<const D: usize> Simulation<D> {
     pub fn totals(&self) -> Totals<D> {
         let p = &self.parts;
         // [mass, kinetic, internal, momentum...]: the same bits on any rank count
-        let sums = order_free_sums::<6>(self.comm.as_ref(), p.n_owned, |i| {
-            let m = p.mass[i];
-            let v = p.velocity[i];
-            let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0];
-            let mut v2 = 0.0;
-            for k in 0..D {
-                t[3 + k] = m * v[k];
-                v2 += v[k] * v[k];
-            }
-            t[1] = 0.5 * m * v2;
-            t
+        let sums = self.pool.install(|| {
+            order_free_sums::<6>(self.comm.as_ref(), p.n_owned, |i| {
+                let m = p.mass[i];
+                let v = p.velocity[i];
+                let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0];
+                let mut v2 = 0.0;
+                for k in 0..D {
+                    t[3 + k] = m * v[k];
+                    v2 += v[k] * v[k];
+                }
+                t[1] = 0.5 * m * v2;
+                t
+            })
         });
         Totals {
             mass: sums[0],
