@@ -461,7 +461,7 @@ def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=s
                     if not ok:
                         failing.append((c.key, s, r, threshold_text(th)))
         orders = {}
-        if c.order_metric:
+        if c.order_metric and len(res_list) > 1:  # an order needs two resolutions
             for s in run_schemes:
                 orders[s] = convergence_order([recs[(s, r)] for r in res_list], c.order_metric)
         sections.append((c, fig, rows, checks, orders))
