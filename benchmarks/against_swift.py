@@ -53,7 +53,7 @@ def vesph_settings() -> dict:
     d = {sec + "." + k: v.default for sec in ("hydro", "time", "viscosity") for k, v in SCHEMA[sec].items()}
     eta = d["hydro.eta"] or 1.2348  # 0 = the kernel's own: 1.2348 for the cubic spline
     return {"gamma": d["hydro.gamma"], "eta": eta, "cfl": d["time.cfl"], "alpha": d["viscosity.alpha"],
-            "h_tolerance": d["hydro.h_tolerance"]}
+            "h_tolerance": d["hydro.h_tolerance"], "dt_max": d["time.dt_max"]}
 
 
 def write_ics(path: Path, n_side: int, eta: float) -> int:
@@ -130,6 +130,117 @@ InitialConditions:
     return cfl
 
 
+def write_sedov_ics(path: Path, resolution: int, eta: float) -> tuple:
+    """SWIFT initial conditions for vesph's 3-D Sedov blast (vesph.problems.sedov.make): the same
+    lattice, masses and u (the blast's energy on its central particles), shifted into [0, 2L)^3;
+    h = eta * spacing. Returns (N, box side)."""
+    import h5py
+    from vesph.problems import sedov
+
+    pr = sedov.make(dim=3, resolution=resolution)
+    lo, hi = np.asarray(pr.box_lo), np.asarray(pr.box_hi)
+    side = float(hi[0] - lo[0])
+    pos = np.asarray(pr.positions) - lo
+    n = len(pos)
+    with h5py.File(path, "w") as f:
+        g = f.create_group("Header")
+        g.attrs["BoxSize"] = np.array([side] * 3)
+        g.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
+        g.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.uint64)
+        g.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
+        g.attrs["MassTable"] = np.zeros(7)
+        g.attrs["Flag_Entropy_ICs"] = np.zeros(7, dtype=np.int32)
+        g.attrs["NumFilesPerSnapshot"] = np.int32(1)
+        g.attrs["Dimension"] = np.int32(3)
+        g.attrs["Time"] = 0.0
+        un = f.create_group("Units")
+        for k in ("Unit length in cgs (U_L)", "Unit mass in cgs (U_M)", "Unit time in cgs (U_t)",
+                  "Unit current in cgs (U_I)", "Unit temperature in cgs (U_T)"):
+            un.attrs[k] = 1.0
+        p = f.create_group("PartType0")
+        p.create_dataset("Coordinates", data=pos)
+        p.create_dataset("Velocities", data=np.asarray(pr.velocities, dtype=np.float32))
+        p.create_dataset("Masses", data=np.asarray(pr.masses, dtype=np.float32))
+        p.create_dataset("InternalEnergy", data=np.asarray(pr.internal_energies, dtype=np.float32))
+        p.create_dataset("SmoothingLength", data=np.full(n, eta * side / resolution, dtype=np.float32))
+        p.create_dataset("ParticleIDs", data=np.arange(n, dtype=np.uint64))
+    return n, side
+
+
+def run_vesph_sedov(scheme: str, threads: int, resolution: int, t_end: float) -> dict:
+    """vesph's Sedov blast with individual steps and the limiter (vesph.bench_timesteps), in its own
+    process: wall time of the run and its particle updates."""
+    code = ("import json, vesph.bench_timesteps as b; "
+            f"print(json.dumps(b.sedov_case('individual', {scheme!r}, {resolution}, {threads}, {t_end})))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode != 0:
+        fail(f"vesph Sedov run failed: {(out.stderr or out.stdout).strip()[-600:]}", 1)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"seconds": r["seconds"], "updates": r["particle_updates"], "energy_error": r["energy_error"],
+            "shock_radius_error": r["shock_radius_error"]}
+
+
+def run_swift_sedov(binary: Path, params: Path, threads: int, workdir: Path, tag: str, extra: list) -> dict:
+    """SWIFT's run of the same blast to time_end with its limiter (--limiter): the summed wall-clock
+    time and updates of every step in timesteps.txt, step 0 included (vesph's run includes its first
+    force evaluation too)."""
+    d = workdir / tag
+    d.mkdir(parents=True)
+    cmd = [str(binary), "--hydro", "--limiter", f"--threads={threads}", "--no-io", *extra, str(params)]
+    with open(d / "swift.log", "w") as log:
+        rc = subprocess.run(cmd, cwd=d, stdout=log, stderr=subprocess.STDOUT).returncode
+    if rc != 0:
+        tail = (d / "swift.log").read_text().strip().splitlines()[-5:]
+        fail(f"SWIFT failed (rc {rc}) in {d}: " + " | ".join(tail), 1)
+    ts = sorted(d.glob("timesteps*.txt"))
+    if not ts:
+        fail(f"SWIFT wrote no timesteps*.txt in {d}", 1)
+    rows = parse_timesteps(ts[0])
+    return {"seconds": sum(r[3] for r in rows) / 1e3, "updates": sum(r[2] for r in rows), "steps": len(rows)}
+
+
+def sedov_main(a, root: Path, s: dict, threads: list) -> None:
+    """--sedov R: vesph (ssph, individual steps, limiter) against SWIFT SPHENIX (--limiter) on vesph's
+    3-D Sedov blast at R^3 to t = 0.1, alternating; prints particle updates per second per core."""
+    binary = swift_binary(root, "sphenix")
+    t_end = 0.1
+    work = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="vesph-vs-swift-sedov-"))
+    work.mkdir(parents=True, exist_ok=True)
+    ics, params = work / "sedov.hdf5", work / "sedov.yml"
+    n, side = write_sedov_ics(ics, a.sedov, s["eta"])
+    cfl = write_params(params, ics.resolve(), s)
+    text = params.read_text().replace("time_end:   10.      # never reached: the run stops after -n steps",
+                                      f"time_end:   {t_end}")
+    # vesph's dt_max (inf by default) capped at the run's length, which SWIFT's time bins need
+    text = text.replace("dt_max:     1e-1", f"dt_max:     {min(s['dt_max'], t_end):g}")
+    params.write_text(text)
+    print(f"Sedov 3-D: {a.sedov}^3 = {n} particles, box {side}, to t = {t_end}; vesph ssph (individual steps, "
+          f"limiter) against SWIFT sphenix (--limiter); {a.rounds} rounds; work dir {work}", file=sys.stderr)
+    rows = []
+    for r in range(a.rounds):
+        for t in threads:
+            v = run_vesph_sedov("ssph", t, a.sedov, t_end)
+            w = run_swift_sedov(binary, params, t, work, f"sedov-r{r}-t{t}", a.swift_args.split())
+            ratio = (v["updates"] / v["seconds"]) / (w["updates"] / w["seconds"])
+            rows.append((t, v, w, ratio))
+            print(f"round {r + 1}/{a.rounds}, {t} threads: vesph {v['seconds']:.1f} s, {v['updates']} updates; "
+                  f"SWIFT {w['seconds']:.1f} s, {w['updates']} updates in {w['steps']} steps; "
+                  f"ratio {ratio:.2f}", file=sys.stderr, flush=True)
+    print(f"Sedov 3-D, {n} particles to t = {t_end}, {a.rounds} rounds\n")
+    print("| threads | vesph s | vesph updates | SWIFT s | SWIFT updates | vesph / SWIFT, updates/s/core | "
+          "time to solution, SWIFT s / vesph s | vesph energy error | vesph shock radius error |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for t, v, w, ratio in rows:
+        print(f"| {t} | {v['seconds']:.1f} | {v['updates']} | {w['seconds']:.1f} | {w['updates']} | {ratio:.2f} | "
+              f"{w['seconds'] / v['seconds']:.2f} | {v['energy_error']:.2e} | {v['shock_radius_error']:+.4f} |")
+    print(f"\nSWIFT: --hydro --limiter --no-io, sphenix (its own viscosity and conduction switches), "
+          f"CFL_condition {cfl:.4g}; updates: the sum of timesteps.txt's Updates over every step, wall: the sum "
+          "of its wall-clock column. vesph: ssph, individual steps with the limiter, the updates and wall time "
+          "of Simulation.run (vesph.bench_timesteps).")
+    if not a.workdir:
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def run_vesph(scheme: str, threads: int, n: int, steps: int) -> dict:
     """One `vesph bench` case (itself one subprocess): its JSON figures."""
     cmd = [sys.executable, "-m", "vesph.cli", "bench", "--n", str(n), "--schemes", scheme,
@@ -198,6 +309,9 @@ def main(argv=None):
     ap.add_argument("--pairs", default=DEFAULT_PAIRS, help=f"vesph-scheme:swift-build pairs (default {DEFAULT_PAIRS})")
     ap.add_argument("--workdir", help="where ICs and SWIFT's run directories go (default: a temporary directory, "
                     "removed at the end)")
+    ap.add_argument("--sedov", type=int, default=0, metavar="R",
+                    help="instead of the bench box: vesph's 3-D Sedov blast at R^3 to t = 0.1, vesph ssph with "
+                    "individual steps and the limiter against SWIFT sphenix --limiter (issue 15 item 4: R = 64)")
     ap.add_argument("--swift-args", default="", help="extra arguments for every SWIFT run, e.g. '--pin'")
     a = ap.parse_args(argv)
 
@@ -213,7 +327,7 @@ def main(argv=None):
         fail("--pairs takes vesph-scheme:swift-build, e.g. disph:pressure-energy")
     if a.rounds < 1 or a.steps < 1 or a.n < 64 or not threads or min(threads) < 1:
         fail("--rounds, --steps, --threads must be >= 1 and --n >= 64")
-    binaries = {hydro: swift_binary(root, hydro) for _, hydro in pairs}
+    binaries = {} if a.sedov else {hydro: swift_binary(root, hydro) for _, hydro in pairs}
     if not os.access("/usr/bin/time", os.X_OK):
         fail("/usr/bin/time is missing (apt-get install time)")
     try:
@@ -225,6 +339,8 @@ def main(argv=None):
     s = vesph_settings()
     if abs(s["gamma"] - 5.0 / 3.0) > 1e-12:
         fail(f"vesph's hydro.gamma is {s['gamma']}, SWIFT's builds use 5/3")
+    if a.sedov:
+        return sedov_main(a, root, s, threads)
     n_side = max(4, round(a.n ** (1.0 / 3.0)))  # as vesph.bench.bench
     n = n_side ** 3
 
