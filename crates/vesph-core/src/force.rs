@@ -86,11 +86,7 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
     let ForcePass {
         parts: p,
         grid,
-        kernel,
-        viscosity: visc,
-        conduction,
         inv_support,
-        density_scale,
         is_active,
         schedule,
         out,
@@ -98,17 +94,12 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
     } = *pass;
     let n_owned = p.n_owned;
     let receives = |j: usize| j < n_owned && is_active[j];
-    // the dissipation terms see the density each particle's smoothing length stands for
-    // (crate::viscosity::smoothing_length_density), not m/V
-    let rho_h = |j: usize| smoothing_length_density::<D>(p.mass[j], inv_support[j], density_scale);
-    let conducting = conduction.is_on();
     let slots = grid.slots();
     let (first, end) = grid.cell_slots(cell);
     let mut interactions = 0u64;
     for s in first..end {
         let i = slots[s] as usize;
-        let (xi, vi) = (p.position[i], p.velocity[i]);
-        let (inv_i, mi) = (inv_support[i], p.mass[i]);
+        let (xi, inv_i) = (p.position[i], inv_support[i]);
         let receives_i = receives(i);
         neighbours.clear();
         let mut test = |j: usize| {
@@ -128,72 +119,8 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
                 test(j as usize);
             }
         });
-        let (ci, rhoi, fi) = (p.sound_speed[i], rho_h(i), p.balsara[i]);
-        let (alphai, vol_i) = (p.viscosity_alpha[i], p.volume[i]);
-        let (pi, ui) = (p.pressure[i], p.thermal_energy[i] / mi);
-        let mut own = Share::<D>::default();
-        let mut vsig_i = 0.0f64;
-        for &(j, r2) in neighbours.iter() {
-            let j = j as usize;
-            let dx = sub(&xi, &p.position[j]);
-            let r = r2.sqrt();
-            let rinv = 1.0 / r;
-            let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
-            let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
-            // c for both, and each side's heating coefficient, as each side's own gather gives them
-            let (mut c, mut ei, mut ej) = law.pair_both(p, i, j, gi, gj);
-            let (mj, rhoj) = (p.mass[j], rho_h(j));
-            let vij = sub(&vi, &p.velocity[j]);
-            let vdotr = dot(&vij, &dx);
-            let gbar = 0.5 * (gi + gj);
-            let (pi_ij, vsig) = visc.pair(
-                vdotr,
-                rinv,
-                ci,
-                p.sound_speed[j],
-                rhoi,
-                rhoj,
-                fi,
-                p.balsara[j],
-                alphai,
-                p.viscosity_alpha[j],
-            );
-            // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
-            // (Π_ij = 0 for receding pairs, so this adds nothing there); the same for j,
-            // with v_ji·dx_ji = v_ij·dx_ij
-            let q = mi * mj * pi_ij * gbar;
-            c += q;
-            ei += 0.5 * q;
-            ej += 0.5 * q;
-            let viscous = 0.5 * q * vdotr;
-            // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction);
-            // j's exchange is exactly minus i's
-            let exchange = if conducting {
-                let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
-                Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r)
-            } else {
-                0.0
-            };
-            for k in 0..D {
-                own.force[k] -= c * dx[k];
-            }
-            own.heating += ei * vdotr + exchange;
-            own.dissipative_heating += viscous + exchange;
-            own.div_v_volume -= p.volume[j] * gbar * vdotr;
-            vsig_i = vsig_i.max(vsig);
-            if receives(j) {
-                let mut theirs = Share::<D>::default();
-                for k in 0..D {
-                    theirs.force[k] = c * dx[k];
-                }
-                theirs.heating = ej * vdotr - exchange;
-                theirs.dissipative_heating = viscous - exchange;
-                theirs.div_v_volume = -(vol_i * gbar * vdotr);
-                // SAFETY: j lies in this task's footprint, which no other task of the colour writes
-                unsafe { out.add(j, &theirs, vsig) };
-                interactions += 1;
-            }
-        }
+        let (own, vsig_i, given) = sum_pairs::<D, L, true>(i, pass, law, neighbours);
+        interactions += given;
         if receives_i {
             // SAFETY: i lies in this task's own cell
             unsafe { out.add(i, &own, vsig_i) };
@@ -201,6 +128,135 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
         }
     }
     interactions
+}
+
+/// The gather for one active particle i, for passes where only some
+/// particles are active (individual time steps): its neighbours with
+/// r < max(H_i, H_j) in the cells' order, and only i's share of each pair.
+/// Every term has the bits the pair task gives it. Returns i's interactions.
+#[inline(always)]
+fn gather_one<const D: usize, L: PairLaw<D>>(
+    i: usize,
+    pass: &ForcePass<'_, D>,
+    law: &L,
+    neighbours: &mut Vec<(u32, f64)>,
+) -> u64 {
+    let (p, inv_support) = (pass.parts, pass.inv_support);
+    let (xi, inv_i) = (p.position[i], inv_support[i]);
+    neighbours.clear();
+    pass.grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
+        let dx = sub(&xi, &p.position[j]);
+        let r2 = dot(&dx, &dx);
+        // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out i itself
+        let inv_min = inv_i.min(inv_support[j]);
+        if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
+            neighbours.push((j as u32, r2));
+        }
+    });
+    let (own, vsig_i, _) = sum_pairs::<D, L, false>(i, pass, law, neighbours);
+    // SAFETY: the pass hands each active particle to one task
+    unsafe { pass.out.add(i, &own, vsig_i) };
+    neighbours.len() as u64
+}
+
+/// The pair terms of i with each of `neighbours` (index, r²): i's share,
+/// summed, and its largest signal velocity; with `SCATTER`, each receiving
+/// j's share is added to j's sums (the pair tasks), and the count of those
+/// is returned too.
+#[inline(always)]
+fn sum_pairs<const D: usize, L: PairLaw<D>, const SCATTER: bool>(
+    i: usize,
+    pass: &ForcePass<'_, D>,
+    law: &L,
+    neighbours: &[(u32, f64)],
+) -> (Share<D>, f64, u64) {
+    let ForcePass {
+        parts: p,
+        kernel,
+        viscosity: visc,
+        conduction,
+        inv_support,
+        density_scale,
+        is_active,
+        out,
+        ..
+    } = *pass;
+    let n_owned = p.n_owned;
+    let receives = |j: usize| j < n_owned && is_active[j];
+    // the dissipation terms see the density each particle's smoothing length stands for
+    // (crate::viscosity::smoothing_length_density), not m/V
+    let rho_h = |j: usize| smoothing_length_density::<D>(p.mass[j], inv_support[j], density_scale);
+    let conducting = conduction.is_on();
+    let (xi, vi) = (p.position[i], p.velocity[i]);
+    let (inv_i, mi) = (inv_support[i], p.mass[i]);
+    let mut given = 0u64;
+    let (ci, rhoi, fi) = (p.sound_speed[i], rho_h(i), p.balsara[i]);
+    let (alphai, vol_i) = (p.viscosity_alpha[i], p.volume[i]);
+    let (pi, ui) = (p.pressure[i], p.thermal_energy[i] / mi);
+    let mut own = Share::<D>::default();
+    let mut vsig_i = 0.0f64;
+    for &(j, r2) in neighbours.iter() {
+        let j = j as usize;
+        let dx = sub(&xi, &p.position[j]);
+        let r = r2.sqrt();
+        let rinv = 1.0 / r;
+        let gi = kernel.dw_dr_inv_clamped(r, inv_i) * rinv;
+        let gj = kernel.dw_dr_inv_clamped(r, inv_support[j]) * rinv;
+        // c for both, and each side's heating coefficient, as each side's own gather gives them
+        let (mut c, mut ei, mut ej) = law.pair_both(p, i, j, gi, gj);
+        let (mj, rhoj) = (p.mass[j], rho_h(j));
+        let vij = sub(&vi, &p.velocity[j]);
+        let vdotr = dot(&vij, &dx);
+        let gbar = 0.5 * (gi + gj);
+        let (pi_ij, vsig) = visc.pair(
+            vdotr,
+            rinv,
+            ci,
+            p.sound_speed[j],
+            rhoi,
+            rhoj,
+            fi,
+            p.balsara[j],
+            alphai,
+            p.viscosity_alpha[j],
+        );
+        // m_i dv_i/dt ∋ -m_i m_j Π_ij ∇W_ij,  dU_i/dt ∋ ½ m_i m_j Π_ij v_ij·∇W_ij
+        // (Π_ij = 0 for receding pairs, so this adds nothing there); the same for j,
+        // with v_ji·dx_ji = v_ij·dx_ij
+        let q = mi * mj * pi_ij * gbar;
+        c += q;
+        ei += 0.5 * q;
+        ej += 0.5 * q;
+        let viscous = 0.5 * q * vdotr;
+        // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction);
+        // j's exchange is exactly minus i's
+        let exchange = if conducting {
+            let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
+            Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r)
+        } else {
+            0.0
+        };
+        for k in 0..D {
+            own.force[k] -= c * dx[k];
+        }
+        own.heating += ei * vdotr + exchange;
+        own.dissipative_heating += viscous + exchange;
+        own.div_v_volume -= p.volume[j] * gbar * vdotr;
+        vsig_i = vsig_i.max(vsig);
+        if SCATTER && receives(j) {
+            let mut theirs = Share::<D>::default();
+            for k in 0..D {
+                theirs.force[k] = c * dx[k];
+            }
+            theirs.heating = ej * vdotr - exchange;
+            theirs.dissipative_heating = viscous - exchange;
+            theirs.div_v_volume = -(vol_i * gbar * vdotr);
+            // SAFETY: j lies in this task's footprint, which no other task of the colour writes
+            unsafe { out.add(j, &theirs, vsig) };
+            given += 1;
+        }
+    }
+    (own, vsig_i, given)
 }
 
 /// Where the pass writes each active particle's results: straight into the
@@ -302,6 +358,11 @@ pub struct ForcePass<'a, const D: usize> {
     pub is_active: &'a [bool],
     /// the pair tasks' cells in colour order, built on `grid`
     pub schedule: &'a PairSchedule,
+    /// only some owned particles are active (individual time steps): the
+    /// pass gathers over them instead of running the pair tasks, which would
+    /// walk every particle. The same for every rank, so that every rank takes
+    /// the same path
+    pub subset: bool,
     /// their result arrays, from [`Outputs::of`] on `parts`
     pub out: &'a Outputs<D>,
 }
@@ -324,6 +385,18 @@ impl<const D: usize> ForcePass<'_, D> {
             // the pass reads none of the fields written
             unsafe { self.out.reset(i as usize, p.sound_speed[i as usize]) }
         });
+        if self.subset {
+            // only some particles are active: a gather over them visits fewer
+            // candidates than the pair tasks, which walk every particle near one
+            return self
+                .active
+                .par_iter()
+                .map(|&i| {
+                    NEIGHBOURS.with(|b| gather_one(i as usize, self, law, &mut b.borrow_mut()))
+                })
+                .sum::<u64>()
+                + self.finish_all();
+        }
         let mut interactions = 0;
         for colour in self.schedule.colours() {
             interactions += colour
@@ -340,10 +413,16 @@ impl<const D: usize> ForcePass<'_, D> {
                 })
                 .sum::<u64>();
         }
+        interactions + self.finish_all()
+    }
+
+    /// Turns every active particle's summed force into its acceleration; returns 0.
+    fn finish_all(&self) -> u64 {
+        let p = self.parts;
         self.active.par_iter().for_each(|&i| {
-            // SAFETY: as above
+            // SAFETY: the indices in `active` are distinct owned particles
             unsafe { self.out.finish(i as usize, p.mass[i as usize]) }
         });
-        interactions
+        0
     }
 }

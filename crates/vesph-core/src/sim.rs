@@ -614,6 +614,7 @@ impl<const D: usize> Simulation<D> {
             active: &self.active,
             is_active: &self.is_active,
             schedule: &self.schedule,
+            subset: self.config.individual_steps && !self.all_active,
             out: &out,
         };
         let scheme = &self.scheme;
