@@ -358,10 +358,10 @@ pub struct ForcePass<'a, const D: usize> {
     pub is_active: &'a [bool],
     /// the pair tasks' cells in colour order, built on `grid`
     pub schedule: &'a PairSchedule,
-    /// only some owned particles are active (individual time steps): the
-    /// pass gathers over them instead of running the pair tasks, which would
-    /// walk every particle. The same for every rank, so that every rank takes
-    /// the same path
+    /// the run has individual time steps, so most passes have only some
+    /// particles active: the pass gathers over the active ones instead of
+    /// running the pair tasks, which would walk every particle. A run
+    /// setting, so that every rank and decomposition takes the same path
     pub subset: bool,
     /// their result arrays, from [`Outputs::of`] on `parts`
     pub out: &'a Outputs<D>,

@@ -614,7 +614,9 @@ impl<const D: usize> Simulation<D> {
             active: &self.active,
             is_active: &self.is_active,
             schedule: &self.schedule,
-            subset: self.config.individual_steps && !self.all_active,
+            // a run setting, not this rank's active count: every rank and every
+            // decomposition takes the same path
+            subset: self.config.individual_steps,
             out: &out,
         };
         let scheme = &self.scheme;
