@@ -59,15 +59,21 @@ def vesph_settings() -> dict:
 def write_ics(path: Path, n_side: int, eta: float) -> int:
     """SWIFT initial conditions for vesph.bench.box(n_side): same positions, velocities, masses,
     internal energies, IDs (0..N-1, vesph's), and h = eta * mean spacing (what vesph converges to)."""
-    import h5py
     import vesph.bench as vb
 
     pos, vel, m, u = vb.box(n_side)  # the seed vesph.bench.worker uses (its default)
+    return write_swift_ics(path, pos, vel, m, u, np.full(len(pos), eta / n_side), 1.0)
+
+
+def write_swift_ics(path: Path, pos, vel, m, u, h, side: float) -> int:
+    """A SWIFT initial-conditions file (its singular dataset names; vesph's own snapshots use the
+    plural ones) for particles in the periodic cube [0, side)^3, IDs 0..N-1. Returns N."""
+    import h5py
+
     n = len(pos)
-    h = np.full(n, eta / n_side)
     with h5py.File(path, "w") as f:
         g = f.create_group("Header")
-        g.attrs["BoxSize"] = np.array([1.0, 1.0, 1.0])
+        g.attrs["BoxSize"] = np.array([side] * 3)
         g.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
         g.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.uint64)
         g.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
@@ -81,11 +87,9 @@ def write_ics(path: Path, n_side: int, eta: float) -> int:
                   "Unit current in cgs (U_I)", "Unit temperature in cgs (U_T)"):
             un.attrs[k] = 1.0
         p = f.create_group("PartType0")
-        p.create_dataset("Coordinates", data=pos)
-        p.create_dataset("Velocities", data=vel.astype(np.float32))
-        p.create_dataset("Masses", data=m.astype(np.float32))
-        p.create_dataset("InternalEnergy", data=u.astype(np.float32))
-        p.create_dataset("SmoothingLength", data=h.astype(np.float32))
+        p.create_dataset("Coordinates", data=np.asarray(pos, dtype=np.float64))
+        for name, data in (("Velocities", vel), ("Masses", m), ("InternalEnergy", u), ("SmoothingLength", h)):
+            p.create_dataset(name, data=np.asarray(data, dtype=np.float32))
         p.create_dataset("ParticleIDs", data=np.arange(n, dtype=np.uint64))
     return n
 
@@ -134,36 +138,14 @@ def write_sedov_ics(path: Path, resolution: int, eta: float) -> tuple:
     """SWIFT initial conditions for vesph's 3-D Sedov blast (vesph.problems.sedov.make): the same
     lattice, masses and u (the blast's energy on its central particles), shifted into [0, 2L)^3;
     h = eta * spacing. Returns (N, box side)."""
-    import h5py
     from vesph.problems import sedov
 
     pr = sedov.make(dim=3, resolution=resolution)
     lo, hi = np.asarray(pr.box_lo), np.asarray(pr.box_hi)
     side = float(hi[0] - lo[0])
     pos = np.asarray(pr.positions) - lo
-    n = len(pos)
-    with h5py.File(path, "w") as f:
-        g = f.create_group("Header")
-        g.attrs["BoxSize"] = np.array([side] * 3)
-        g.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
-        g.attrs["NumPart_Total_HighWord"] = np.zeros(7, dtype=np.uint64)
-        g.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0, 0], dtype=np.uint64)
-        g.attrs["MassTable"] = np.zeros(7)
-        g.attrs["Flag_Entropy_ICs"] = np.zeros(7, dtype=np.int32)
-        g.attrs["NumFilesPerSnapshot"] = np.int32(1)
-        g.attrs["Dimension"] = np.int32(3)
-        g.attrs["Time"] = 0.0
-        un = f.create_group("Units")
-        for k in ("Unit length in cgs (U_L)", "Unit mass in cgs (U_M)", "Unit time in cgs (U_t)",
-                  "Unit current in cgs (U_I)", "Unit temperature in cgs (U_T)"):
-            un.attrs[k] = 1.0
-        p = f.create_group("PartType0")
-        p.create_dataset("Coordinates", data=pos)
-        p.create_dataset("Velocities", data=np.asarray(pr.velocities, dtype=np.float32))
-        p.create_dataset("Masses", data=np.asarray(pr.masses, dtype=np.float32))
-        p.create_dataset("InternalEnergy", data=np.asarray(pr.internal_energies, dtype=np.float32))
-        p.create_dataset("SmoothingLength", data=np.full(n, eta * side / resolution, dtype=np.float32))
-        p.create_dataset("ParticleIDs", data=np.arange(n, dtype=np.uint64))
+    h = np.full(len(pos), eta * side / resolution)
+    n = write_swift_ics(path, pos, pr.velocities, pr.masses, pr.internal_energies, h, side)
     return n, side
 
 
