@@ -599,9 +599,14 @@ impl<const D: usize> Simulation<D> {
         self.inv_support
             .extend(self.parts.h.iter().map(|h| 1.0 / (gamma_k * h)));
         self.grid.set_supports(&self.inv_support);
-        // pairs reach as far as the largest support over every rank's particles
-        let reach = (self.max_support() / self.grid.cell_size() * (1.0 + 1e-9)).ceil();
-        self.schedule.build(&self.grid, reach as usize);
+        // a run setting, not this rank's active count: every rank and every
+        // decomposition takes the same path (the gather with individual steps)
+        let subset = self.config.individual_steps;
+        if !subset {
+            // pairs reach as far as the largest support over every rank's particles
+            let reach = (self.max_support() / self.grid.cell_size() * (1.0 + 1e-9)).ceil();
+            self.schedule.build(&self.grid, reach as usize);
+        }
         let out = force::Outputs::of(&mut self.parts);
         let pass = force::ForcePass {
             parts: &self.parts,
@@ -614,9 +619,7 @@ impl<const D: usize> Simulation<D> {
             active: &self.active,
             is_active: &self.is_active,
             schedule: &self.schedule,
-            // a run setting, not this rank's active count: every rank and every
-            // decomposition takes the same path
-            subset: self.config.individual_steps,
+            subset,
             out: &out,
         };
         let scheme = &self.scheme;
