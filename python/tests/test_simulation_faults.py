@@ -14,8 +14,12 @@ import pytest
 import vesph
 from vesph.errors import EngineUnusable, SolverError
 
+# The child starts with Python's own SIGINT handler, as an interactive session has: a shell without
+# job control starts a background job (the suite run with `&`) with SIGINT ignored, and a child
+# inherits that, so the signal would never arrive.
 CTRL_C = textwrap.dedent("""
-    import sys, time, vesph
+    import signal, sys, time, vesph
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sim = vesph.Simulation.from_problem("sod", resolution=400, threads=1, end=1000.0)
     sim.step()
     print("ready", flush=True)
