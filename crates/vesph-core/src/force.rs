@@ -19,6 +19,7 @@ use crate::cells::{CellGrid, PairSchedule};
 use crate::conduction::Conduction;
 use crate::geometry::{dot, sub, Vector};
 use crate::kernel::Kernel;
+use crate::limiter::{NeighbourLists, LIST_CHUNK};
 use crate::particles::Particles;
 use crate::viscosity::{smoothing_length_density, Viscosity};
 
@@ -363,6 +364,9 @@ pub struct ForcePass<'a, const D: usize> {
     /// running the pair tasks, which would walk every particle. A run
     /// setting, so that every rank and decomposition takes the same path
     pub subset: bool,
+    /// with `subset`: where the gather keeps each active particle's neighbours
+    /// for the limiter, laid out for `active` ([`NeighbourLists::lay_out`])
+    pub lists: Option<&'a NeighbourLists>,
     /// their result arrays, from [`Outputs::of`] on `parts`
     pub out: &'a Outputs<D>,
 }
@@ -385,6 +389,27 @@ impl<const D: usize> ForcePass<'_, D> {
             // the pass reads none of the fields written
             unsafe { self.out.reset(i as usize, p.sound_speed[i as usize]) }
         });
+        if let (true, Some(lists)) = (self.subset, self.lists) {
+            // as below, in chunks, each keeping its particles' neighbours
+            return self
+                .active
+                .par_chunks(LIST_CHUNK)
+                .enumerate()
+                .map(|(c, chunk)| {
+                    let mut list = lists.chunk(c);
+                    NEIGHBOURS.with(|b| {
+                        let b = &mut b.borrow_mut();
+                        let mut interactions = 0;
+                        for &i in chunk {
+                            interactions += gather_one(i as usize, self, law, b);
+                            list.push(b.iter().map(|&(j, _)| j));
+                        }
+                        interactions
+                    })
+                })
+                .sum::<u64>()
+                + self.finish_all();
+        }
         if self.subset {
             // only some particles are active: a gather over them visits fewer
             // candidates than the pair tasks, which walk every particle near one

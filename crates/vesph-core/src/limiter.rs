@@ -11,9 +11,15 @@
 //!
 //! The scatter writes every entry, ghosts included; the integrator brings the
 //! ghosts' wake-ups home to their owners (across ranks too) before it uses them.
+//!
+//! The neighbours are those of the force pass (0 < r_ij < max(H_i, H_j), the
+//! same cells and supports), so when its gather kept them ([`NeighbourLists`])
+//! the limiter reads them instead of walking the cells again; either way it
+//! sees the same neighbours and gives the same bits.
 
 use std::cell::RefCell;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard};
 
 use rayon::prelude::*;
 
@@ -52,7 +58,6 @@ pub fn limit<const D: usize>(
     wanted: &mut [f64],
     wake: &[AtomicU64],
 ) {
-    let ratio = LIMITER_RATIO as f64;
     wanted
         .par_iter_mut()
         .zip(active.par_iter())
@@ -63,30 +68,148 @@ pub fn limit<const D: usize>(
                 let i = i as usize;
                 let xi = nb.position[i];
                 let inv_i = nb.inv_support[i];
-                // gather: the shortest neighbour step
-                let mut shortest = f64::INFINITY;
+                // the force pass's neighbours: r > 0 leaves out i and any particle on top of it
                 nb.grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
                     let d = sub(&xi, &nb.position[j]);
                     let r2 = dot(&d, &d);
                     let inv_min = inv_i.min(nb.inv_support[j]);
-                    if r2 * inv_min * inv_min < 1.0 {
-                        let s = (nb.resolve)(j);
-                        if s != i {
-                            shortest = shortest.min(current[s]);
-                            neighbours.push(s as u32);
-                        }
+                    if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
+                        neighbours.push(j as u32);
                     }
                 });
-                *want = want.min(ratio * shortest);
-                // scatter: wake neighbours sleeping on longer steps
-                let cap = ratio * *want;
-                let bits = cap.to_bits();
-                for &s in neighbours.iter() {
-                    // positive floats order like their bit patterns
-                    wake[s as usize].fetch_min(bits, Ordering::Relaxed);
-                }
+                limit_one(i, &neighbours, nb.resolve, current, want, wake);
             })
         });
+}
+
+/// As [`limit`], with the neighbours the force pass's gather kept for
+/// exactly these `active` particles at the current positions.
+pub fn limit_listed(
+    lists: &NeighbourLists,
+    resolve: &(dyn Fn(usize) -> usize + Sync),
+    active: &[u32],
+    current: &[f64],
+    wanted: &mut [f64],
+    wake: &[AtomicU64],
+) {
+    assert!(
+        lists.covers(active.len()),
+        "the neighbour lists are for another set of active particles"
+    );
+    wanted
+        .par_chunks_mut(LIST_CHUNK)
+        .zip(active.par_chunks(LIST_CHUNK))
+        .enumerate()
+        .for_each(|(c, (wants, ids))| {
+            let chunk = lists.chunk(c);
+            let mut start = 0;
+            for (k, (want, &i)) in wants.iter_mut().zip(ids).enumerate() {
+                let end = chunk.ends[k] as usize;
+                limit_one(
+                    i as usize,
+                    &chunk.entries[start..end],
+                    resolve,
+                    current,
+                    want,
+                    wake,
+                );
+                start = end;
+            }
+        });
+}
+
+/// The limiter for active particle i with its neighbour entries: `want` is
+/// cut to LIMITER_RATIO × the shortest neighbour step (gather), and every
+/// neighbour's wake-up lowered to LIMITER_RATIO × the result (scatter). A
+/// periodic image of i itself is no neighbour.
+#[inline]
+fn limit_one(
+    i: usize,
+    entries: &[u32],
+    resolve: &(dyn Fn(usize) -> usize + Sync),
+    current: &[f64],
+    want: &mut f64,
+    wake: &[AtomicU64],
+) {
+    let ratio = LIMITER_RATIO as f64;
+    let mut shortest = f64::INFINITY;
+    for &j in entries {
+        let s = resolve(j as usize);
+        if s != i {
+            shortest = shortest.min(current[s]);
+        }
+    }
+    *want = want.min(ratio * shortest);
+    let bits = (ratio * *want).to_bits();
+    for &j in entries {
+        let s = resolve(j as usize);
+        if s != i {
+            // positive floats order like their bit patterns
+            wake[s].fetch_min(bits, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Active particles per chunk of [`NeighbourLists`].
+pub const LIST_CHUNK: usize = 64;
+
+/// The neighbour entries of each active particle, as the force pass's gather
+/// found them, kept for the limiter of the same step: the gather fills one
+/// chunk per LIST_CHUNK active particles (in `active`'s order), so the
+/// threads write disjoint chunks and the contents do not depend on them.
+#[derive(Default)]
+pub struct NeighbourLists {
+    chunks: Vec<Mutex<ListChunk>>,
+    /// the number of active particles the lists were laid out for (0: none)
+    laid_out: usize,
+}
+
+/// One chunk: the neighbour entries of its particles one after another, and
+/// where each particle's end.
+#[derive(Default)]
+pub struct ListChunk {
+    entries: Vec<u32>,
+    ends: Vec<u32>,
+}
+
+impl ListChunk {
+    /// Appends the next particle's neighbour entries.
+    pub fn push(&mut self, entries: impl Iterator<Item = u32>) {
+        self.entries.extend(entries);
+        self.ends.push(self.entries.len() as u32);
+    }
+}
+
+impl NeighbourLists {
+    /// Empties the lists and lays out chunks for `active` particles (kept
+    /// between steps, so that a step allocates nothing once they have grown).
+    pub fn lay_out(&mut self, active: usize) {
+        let n = active.div_ceil(LIST_CHUNK);
+        if self.chunks.len() < n {
+            self.chunks.resize_with(n, Default::default);
+        }
+        for c in &mut self.chunks[..n] {
+            let c = c.get_mut().unwrap_or_else(|e| e.into_inner());
+            c.entries.clear();
+            c.ends.clear();
+        }
+        self.laid_out = active;
+    }
+
+    /// Marks the lists out of date (the particles moved, or no gather kept them).
+    pub fn forget(&mut self) {
+        self.laid_out = 0;
+    }
+
+    /// Whether the lists hold the neighbours of `active` particles.
+    pub fn covers(&self, active: usize) -> bool {
+        active > 0 && self.laid_out == active
+    }
+
+    /// Chunk c, for the one thread that fills or reads it.
+    pub fn chunk(&self, c: usize) -> MutexGuard<'_, ListChunk> {
+        self.chunks[c].lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 /// Whether a particle told `cap` (its least wake-up, ∞ for none) must take

@@ -493,6 +493,8 @@ impl<const D: usize> Simulation<D> {
     /// volumes solve only the active particles' volumes; the others keep
     /// their drifted ones.
     fn compute_derivatives(&mut self, subset: bool) -> Result<()> {
+        // the particles moved since any neighbour lists were kept
+        self.limiter_scratch.lists.forget();
         self.neighbours_and_volumes(subset)?;
         self.forces()
     }
@@ -607,6 +609,18 @@ impl<const D: usize> Simulation<D> {
             let reach = (self.max_support() / self.grid.cell_size() * (1.0 + 1e-9)).ceil();
             self.schedule.build(&self.grid, reach as usize);
         }
+        let keep = subset
+            && individual::keeps_neighbour_lists(
+                self.config.limiter,
+                self.active.len(),
+                self.parts.n_owned,
+            );
+        let lists = &mut self.limiter_scratch.lists;
+        if keep {
+            lists.lay_out(self.active.len());
+        } else {
+            lists.forget();
+        }
         let out = force::Outputs::of(&mut self.parts);
         let pass = force::ForcePass {
             parts: &self.parts,
@@ -620,6 +634,7 @@ impl<const D: usize> Simulation<D> {
             is_active: &self.is_active,
             schedule: &self.schedule,
             subset,
+            lists: keep.then_some(&self.limiter_scratch.lists),
             out: &out,
         };
         let scheme = &self.scheme;

@@ -24,7 +24,7 @@ use std::time::Instant;
 
 use super::{advance_energy, close_kick, Simulation};
 use crate::error::{Error, Result};
-use crate::limiter::{self, Neighbourhood};
+use crate::limiter::{self, NeighbourLists, Neighbourhood};
 use crate::particles::Particles;
 use crate::timeline::{step_ticks, ticks_of, woken_end, CYCLE_TICKS};
 
@@ -42,6 +42,20 @@ pub(super) struct LimiterScratch {
     wake: Vec<AtomicU64>,
     /// per entry: the least wake-up, brought home to the owned particles
     cap: Vec<f64>,
+    /// the active particles' neighbours, kept by the force pass when few
+    /// are active ([`keeps_neighbour_lists`])
+    pub(super) lists: NeighbourLists,
+}
+
+/// Whether the force pass keeps the neighbours of `active` of `owned`
+/// particles for the limiter: with individual steps and the limiter, when at
+/// most a quarter are active. That bounds the lists' memory (4 B per
+/// neighbour) to about 60 B per particle; at a synchronisation point, where
+/// everyone is active, the limiter walks the cells instead. Either way it
+/// sees the same neighbours, so this choice (which may differ between
+/// ranks) changes no bit.
+pub(super) fn keeps_neighbour_lists(limiter: bool, active: usize, owned: usize) -> bool {
+    limiter && active > 0 && 2 * active <= owned
 }
 
 impl LimiterScratch {
@@ -49,6 +63,7 @@ impl LimiterScratch {
     /// (after the particle arrays were replaced).
     pub(super) fn forget_entries(&mut self) {
         self.wake.clear();
+        self.lists.forget();
     }
 }
 
@@ -117,13 +132,20 @@ impl<const D: usize> Simulation<D> {
             resolve: &resolve,
         };
         let active = &self.active;
-        let (current, wanted, wake) = (
-            &self.limiter_scratch.current,
-            &mut self.limiter_scratch.wanted,
-            &self.limiter_scratch.wake,
-        );
-        self.pool
-            .install(|| limiter::limit(&nb, active, current, wanted, wake));
+        let LimiterScratch {
+            current,
+            wanted,
+            wake,
+            lists,
+            ..
+        } = &mut self.limiter_scratch;
+        if lists.covers(active.len()) {
+            self.pool
+                .install(|| limiter::limit_listed(lists, &resolve, active, current, wanted, wake));
+        } else {
+            self.pool
+                .install(|| limiter::limit(&nb, active, current, wanted, wake));
+        }
         self.limiter_scratch.cap.clear();
         self.limiter_scratch.cap.extend(
             self.limiter_scratch
@@ -305,5 +327,82 @@ impl<const D: usize> Simulation<D> {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::SimBox;
+    use crate::sim::{Config, InitialState};
+
+    /// A periodic box of 9³ particles packed four times denser towards x = 0
+    /// (supports spread over about 1.6×), so that the cells' supports differ.
+    fn uneven_box() -> InitialState<3> {
+        let n = 9;
+        let mut position = Vec::new();
+        for idx in 0..n * n * n {
+            let c = [idx % n, (idx / n) % n, idx / (n * n)];
+            let f = |k: usize| {
+                (c[k] as f64 + 0.5 + 0.3 * (((idx * 7 + k * 13) % 11) as f64 / 11.0 - 0.5))
+                    / n as f64
+            };
+            position.push([f(0) * f(0), f(1), f(2)]);
+        }
+        let total = position.len();
+        InitialState {
+            velocity: vec![[0.0; 3]; total],
+            mass: vec![1.0 / total as f64; total],
+            internal_energy: vec![1.0; total],
+            h: None,
+            id: None,
+            sim_box: SimBox::new([0.0; 3], [1.0; 3], [true; 3]),
+            position,
+        }
+    }
+
+    /// The limiter with the neighbours the force pass kept, and with its own
+    /// walk of the cells: the same shortened steps and wake-ups, bit for bit.
+    #[test]
+    fn the_limiter_gives_the_same_bits_from_the_force_pass_lists_as_from_its_own_walk() {
+        let config = Config {
+            individual_steps: true,
+            limiter: true,
+            threads: 2,
+            ..Config::default()
+        };
+        let mut sim = Simulation::<3>::new(uneven_box(), config).unwrap();
+        let n = sim.parts.n_owned;
+        // a fifth of the particles active; steps of 1 to 64, each a little different,
+        // so that every particle's shortest neighbour and least wake-up are one particle's
+        sim.active = (0..n as u32).filter(|i| i % 5 == 0).collect();
+        sim.is_active = (0..n).map(|i| i % 5 == 0).collect();
+        sim.all_active = false;
+        sim.compute_derivatives(true).unwrap();
+        assert!(
+            sim.limiter_scratch.lists.covers(sim.active.len()),
+            "the force pass kept no lists"
+        );
+        let current: Vec<f64> = (0..n)
+            .map(|i| 2f64.powi((i % 7) as i32) * (1.0 + 1e-4 * i as f64))
+            .collect();
+        let limit = |sim: &mut Simulation<3>| {
+            sim.limiter_scratch.wanted = vec![100.0; sim.active.len()];
+            sim.limiter_scratch.current = current.clone();
+            sim.run_limiter();
+            (
+                sim.limiter_scratch.wanted.clone(),
+                sim.limiter_scratch.cap.clone(),
+            )
+        };
+        let (wanted_listed, cap_listed) = limit(&mut sim);
+        sim.limiter_scratch.lists.forget();
+        let (wanted_walked, cap_walked) = limit(&mut sim);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&wanted_listed), bits(&wanted_walked));
+        assert_eq!(bits(&cap_listed), bits(&cap_walked));
+        // the limiter did something: some steps cut, some neighbours woken
+        assert!(wanted_walked.iter().all(|&w| w < 100.0));
+        assert!(cap_walked.iter().any(|c| c.is_finite()));
     }
 }
