@@ -616,13 +616,7 @@ mod tests {
     /// Points in the unit box with support radii spread over a factor `spread`
     /// (a small generator: the points need no statistical quality).
     fn cloud<const D: usize>(n: usize, spread: f64) -> (Vec<Vector<D>>, Vec<f64>) {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_uniforms(0x9e37_79b9_7f4a_7c15);
         let points = (0..n).map(|_| std::array::from_fn(|_| next())).collect();
         // about ten neighbours inside the smallest supports
         let base = 0.6 * (16.0 / n as f64).powf(1.0 / D as f64);

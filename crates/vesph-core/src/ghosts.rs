@@ -77,6 +77,9 @@ pub struct GhostLayer<const D: usize> {
     /// periodic images), by entry
     foreign: Vec<u32>,
     buffers: Mutex<Buffers>,
+    /// per axis, the image counters (0..2 reach + 1) that keep the particle
+    /// being laid within the margin: scratch of [`Self::lay_periodic_images`]
+    in_margin: [Vec<usize>; D],
 }
 
 impl<const D: usize> Default for GhostLayer<D> {
@@ -98,6 +101,7 @@ impl<const D: usize> GhostLayer<D> {
             canonical: Vec::new(),
             foreign: Vec::new(),
             buffers: Mutex::new(Buffers::default()),
+            in_margin: std::array::from_fn(|_| Vec::new()),
         }
     }
 
@@ -144,36 +148,77 @@ impl<const D: usize> GhostLayer<D> {
             }
         }
         let shifts = image_shifts(sim_box, &reach);
-        self.lay_periodic_images(parts, sim_box, margin, &shifts);
+        self.lay_periodic_images(parts, sim_box, margin, &reach, &shifts);
         if size > 1 {
             self.choose_sends(parts, &widen, &shifts);
             self.receive(parts);
         }
     }
 
-    /// The local ghosts: every periodic image (by the non-zero `shifts`) of
-    /// an owned particle that falls within `margin` of the box, each
-    /// particle's images in the order of `shifts`.
+    /// The local ghosts: every periodic image (by the non-zero `shifts`, from
+    /// [`image_shifts`] with `reach`) of an owned particle that falls within
+    /// `margin` of the box, each particle's images in the order of `shifts`.
+    ///
+    /// An image is inside when each of its coordinates is, so each axis's
+    /// image counters are tested once per particle, and only the images
+    /// whose every counter passed are laid; a particle far from every face
+    /// has none but its own (counter `reach` on every axis) and is skipped.
     fn lay_periodic_images(
         &mut self,
         parts: &mut Particles<D>,
         sim_box: &SimBox<D>,
         margin: f64,
+        reach: &[i64; D],
         shifts: &[Vector<D>],
     ) {
-        for i in 0..parts.n_owned {
+        // shifts[Σ_k c_k stride_k] has counter c_k - reach_k on axis k (axis 0 fastest)
+        let width: [usize; D] = std::array::from_fn(|k| 2 * reach[k] as usize + 1);
+        let mut stride = [1usize; D];
+        for k in 1..D {
+            stride[k] = stride[k - 1] * width[k - 1];
+        }
+        let zero: usize = (0..D).map(|k| reach[k] as usize * stride[k]).sum();
+        'particles: for i in 0..parts.n_owned {
             let x = parts.position[i];
-            for shift in shifts {
-                let inside = shift.iter().any(|&c| c != 0.0)
-                    && (0..D).all(|k| {
-                        let xs = x[k] + shift[k];
-                        xs >= sim_box.lo[k] - margin && xs < sim_box.hi[k] + margin
-                    });
-                if inside {
+            let mut any_image = false;
+            for k in 0..D {
+                let valid = &mut self.in_margin[k];
+                valid.clear();
+                for c in 0..width[k] {
+                    let xs = x[k] + shifts[c * stride[k]][k];
+                    if xs >= sim_box.lo[k] - margin && xs < sim_box.hi[k] + margin {
+                        valid.push(c);
+                        any_image |= c != reach[k] as usize;
+                    }
+                }
+                if valid.is_empty() {
+                    continue 'particles;
+                }
+            }
+            if !any_image {
+                continue;
+            }
+            // every combination of the axes' valid counters, axis 0 fastest
+            let mut at = [0usize; D];
+            loop {
+                let s: usize = (0..D).map(|k| self.in_margin[k][at[k]] * stride[k]).sum();
+                if s != zero {
                     self.origins.push(GhostOrigin {
                         source: i,
-                        shift: *shift,
+                        shift: shifts[s],
                     });
+                }
+                let mut k = 0;
+                loop {
+                    if k == D {
+                        continue 'particles;
+                    }
+                    at[k] += 1;
+                    if at[k] < self.in_margin[k].len() {
+                        break;
+                    }
+                    at[k] = 0;
+                    k += 1;
                 }
             }
         }
@@ -419,5 +464,82 @@ impl<const D: usize> GhostLayer<D> {
     /// Whether there are no ghosts.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The images the definition asks for, the plain way: every non-zero
+    /// shift of every particle, kept when all its coordinates are within the margin.
+    fn images_by_definition<const D: usize>(
+        x: &[Vector<D>],
+        sim_box: &SimBox<D>,
+        margin: f64,
+        shifts: &[Vector<D>],
+    ) -> Vec<(usize, Vector<D>)> {
+        let mut out = Vec::new();
+        for (i, x) in x.iter().enumerate() {
+            for s in shifts {
+                let inside = s.iter().any(|&c| c != 0.0)
+                    && (0..D).all(|k| {
+                        let xs = x[k] + s[k];
+                        xs >= sim_box.lo[k] - margin && xs < sim_box.hi[k] + margin
+                    });
+                if inside {
+                    out.push((i, *s));
+                }
+            }
+        }
+        out
+    }
+
+    fn laid<const D: usize>(x: Vec<Vector<D>>, sim_box: SimBox<D>, margin: f64) {
+        let n = x.len();
+        let mut parts = Particles::<D>::from_state(
+            x.clone(),
+            vec![[0.0; D]; n],
+            vec![1.0; n],
+            vec![1.0; n],
+            vec![0.1; n],
+            (0..n as u64).collect(),
+        );
+        let mut layer = GhostLayer::<D>::default();
+        layer.build(&mut parts, &sim_box, margin, [0.0; D]);
+        let mut reach = [0i64; D];
+        for k in 0..D {
+            if sim_box.periodic[k] {
+                reach[k] = (margin / sim_box.length(k)).ceil() as i64;
+            }
+        }
+        let want = images_by_definition(&x, &sim_box, margin, &image_shifts(&sim_box, &reach));
+        let got: Vec<(usize, Vector<D>)> =
+            layer.origins.iter().map(|o| (o.source, o.shift)).collect();
+        assert!(!want.is_empty());
+        assert_eq!(got, want, "margin {margin}");
+        // each ghost entry is its source moved by its shift
+        for (g, o) in layer.origins.iter().enumerate() {
+            for k in 0..D {
+                assert_eq!(parts.position[n + g][k], x[o.source][k] + o.shift[k]);
+            }
+        }
+    }
+
+    /// The images laid are exactly those of the definition, in its order: in
+    /// 3-D with a thin margin (corners, edges and faces), in 2-D with a
+    /// margin wider than the box (two images a side) and one closed axis.
+    #[test]
+    fn periodic_images_are_those_within_the_margin_in_the_order_of_the_shifts() {
+        let mut next = crate::test_uniforms(12345);
+        let x3: Vec<[f64; 3]> = (0..400).map(|_| [next(), 2.0 * next(), next()]).collect();
+        laid(x3, SimBox::new([0.0; 3], [1.0, 2.0, 1.0], [true; 3]), 0.15);
+        let x2: Vec<[f64; 2]> = (0..200).map(|_| [next() - 0.5, next()]).collect();
+        laid(
+            x2.clone(),
+            SimBox::new([-0.5, 0.0], [0.5, 1.0], [true; 2]),
+            1.3,
+        );
+        laid(x2, SimBox::new([-0.5, 0.0], [0.5, 1.0], [true, false]), 0.2);
     }
 }

@@ -77,3 +77,16 @@ pub use geometry::SimBox;
 pub use kernel::{Kernel, KernelKind};
 pub use scheme::SchemeChoice;
 pub use sim::{Config, InitialState, Simulation};
+
+/// Uniform numbers in [0, 1) from a 64-bit linear congruential generator, for
+/// the unit tests' point sets (which need no statistical quality).
+#[cfg(test)]
+pub(crate) fn test_uniforms(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
