@@ -137,15 +137,11 @@ impl<const D: usize> CellGrid<D> {
         let n = points.len();
         self.frame = frame;
         self.inv_cell_size = 1.0 / frame.size;
-        let mut first = [i64::MAX; D];
-        let mut last = [i64::MIN; D];
-        for x in points {
-            for k in 0..D {
-                let c = self.frame_coord(x[k], k);
-                first[k] = first[k].min(c);
-                last[k] = last[k].max(c);
-            }
-        }
+        // a cell coordinate never decreases with x, so the extreme coordinates
+        // are those of the extreme points
+        let (lo, hi) = bounds(points);
+        let mut first: [i64; D] = std::array::from_fn(|k| self.frame_coord(lo[k], k));
+        let mut last: [i64; D] = std::array::from_fn(|k| self.frame_coord(hi[k], k));
         if n == 0 {
             first = [0; D];
             last = [0; D];

@@ -222,10 +222,9 @@ impl<const D: usize> GhostLayer<D> {
                 }
             }
         }
-        for o in &self.origins {
-            parts.push_ghost(o.source, &o.shift);
-            self.canonical.push(o.source as u32);
-        }
+        parts.push_ghosts(&self.origins);
+        self.canonical
+            .extend(self.origins.iter().map(|o| o.source as u32));
     }
 
     /// The rank boxes: every rank's owned particles' bounding box, widened by

@@ -498,14 +498,24 @@ impl<const D: usize> Particles<D> {
         for_each_copied_field!(self, v => v.truncate(n));
     }
 
-    /// Appends a ghost copy of owned particle `src`, shifted by `shift`.
-    pub fn push_ghost(&mut self, src: usize, shift: &Vector<D>) {
-        let mut x = self.position[src];
-        for k in 0..D {
-            x[k] += shift[k];
+    /// Appends a ghost copy of each origin's owned particle, shifted by its
+    /// shift, in the origins' order (field after field: each is one pass).
+    pub fn push_ghosts(&mut self, origins: &[GhostOrigin<D>]) {
+        let pos = &mut self.position;
+        pos.reserve(origins.len());
+        for o in origins {
+            let mut x = pos[o.source];
+            for k in 0..D {
+                x[k] += o.shift[k];
+            }
+            pos.push(x);
         }
-        self.position.push(x);
-        for_each_copied_field!(self, v => v.push(v[src]));
+        for_each_copied_field!(self, v => {
+            v.reserve(origins.len());
+            for o in origins {
+                v.push(v[o.source]);
+            }
+        });
     }
 
     /// Copies every neighbour-visible field from its source into each ghost.
