@@ -521,15 +521,21 @@ impl<const D: usize> Particles<D> {
     /// Copies every neighbour-visible field from its source into each ghost.
     pub fn refresh_ghosts(&mut self, origins: &[GhostOrigin<D>]) {
         let n = self.n_owned;
+        // field after field: each is one pass over the origins
+        let pos = &mut self.position;
         for (g, o) in origins.iter().enumerate() {
-            let (d, s) = (n + g, o.source);
-            let mut x = self.position[s];
+            let mut x = pos[o.source];
             for k in 0..D {
                 x[k] += o.shift[k];
             }
-            self.position[d] = x;
-            for_each_copied_field!(self, v => v[d] = v[s]);
+            pos[n + g] = x;
         }
+        for_each_copied_field!(self, v => {
+            let (owned, ghosts) = v.split_at_mut(n);
+            for (slot, o) in ghosts.iter_mut().zip(origins) {
+                *slot = owned[o.source];
+            }
+        });
     }
 
     /// Reorders the owned particles by `order` (new index k holds old `order[k]`).
