@@ -71,10 +71,11 @@ def test_the_issue_13_cases_hold_every_scheme_to_the_same_physical_thresholds():
     assert case("sedov-3d").quick == case("sedov-3d").full == (32,)
     assert case("noh-2d").quick == (50,)
     assert all(case(f"riemann-1d-test{t}").options == {"test": t} for t in range(1, 6))
-    # the other cases keep pa's evolved Z (for time) and label their measured thresholds
+    # the other cases keep pa's evolved Z (for time) and label their measured thresholds; a case
+    # with settings of its own (gresho-2d-wendland-c6, for issue 14 item 5) runs the schemes it names
     for c in SUITE:
         if c.key not in ISSUE_13:
-            assert c.pa_evolve and V.case_schemes(c) == V.DEFAULT_SCHEMES
+            assert c.pa_evolve and (V.case_schemes(c) == V.DEFAULT_SCHEMES or c.extra), c.key
         for th in c.thresholds:
             assert "expected to pass" not in th.source
             if "measured" in th.source:
@@ -113,3 +114,14 @@ def test_thresholds_read_as_bounds():
     assert not V.Threshold("x", ">", 0, (), "").check(math.nan)
     assert V.derived({"energy_drift": -2e-4, "a_error": -0.1}) == pytest.approx(
         {"energy_drift": -2e-4, "abs_energy_drift": 2e-4, "a_error": -0.1, "abs_a_error": 0.1})
+
+
+def test_an_order_threshold_holds_the_order_from_the_coarsest_resolution_to_the_finest():
+    # an error halving per doubling is order 1, whatever the middle resolution does
+    recs = [{"resolution": n, "metrics": {"e": e}} for n, e in ((32, 0.08), (64, 0.06), (128, 0.02))]
+    assert V.overall_order(recs, "e") == pytest.approx(1.0)
+    th = V.Threshold(V.ORDER + "e", ">=", 0.7, (), "issue 14 item 5")
+    assert th.check(V.check_value(th, recs[-1], recs))
+    assert not th.check(V.check_value(th, recs[-1], recs[1:2]))   # one resolution has no order
+    recs[-1]["metrics"]["e"] = 0.04
+    assert not th.check(V.check_value(th, recs[-1], recs))        # order 0.5

@@ -39,13 +39,17 @@ class Threshold:
     schemes: tuple     # the schemes expected to meet it
     source: str        # where the number comes from
     resolution: str = "finest"  # "finest" or "all": at the case's finest resolution, or at each
+    full_only: bool = False     # checked only by the full suite (an order over its resolutions)
 
     def check(self, v: float) -> bool:
         if v is None or not math.isfinite(v):
             return False
-        if self.op == "<":
-            return v < self.value
-        return v <= self.value if self.op == "<=" else v > self.value
+        return {"<": v < self.value, "<=": v <= self.value, ">": v > self.value, ">=": v >= self.value}[self.op]
+
+
+#: a threshold on ORDER + metric holds the order of convergence of that metric from the case's
+#: coarsest resolution to its finest (`overall_order`), checked once, at the finest
+ORDER = "order of "
 
 
 @dataclass
@@ -77,6 +81,11 @@ class Case:
 
 
 ALL = ("ssph", "disph", "pa:0.25", "pa:0.1", "volume")
+#: Gresho's v_phi converges at order 0.73 from 32 to 128 with these (disph, measured; the default
+#: cubic spline gives 0.17): Wendland C6 with about 120 neighbours (the cubic spline has 13), and the
+#: Cullen & Dehnen switch decaying 4x faster than its default
+GRESHO_CONVERGING = ("hydro.kernel=wendland-c6", "hydro.eta=2.6", "viscosity.time_dependent=true",
+                     "viscosity.decay_length=0.2")
 DI = ("disph", "pa:0.25", "pa:0.1", "volume")
 CONV = ("ssph", "disph", "pa:0.25", "pa:0.1")
 #: a threshold that is vesph's own measurement with a margin: it guards against regressions, it is
@@ -194,6 +203,13 @@ SUITE = [
     Case("gresho", 2, (32, 64), (32, 64, 128), end_quick=0.5, figure="radial", order_metric="vphi_l1",
          setup="The Gresho–Chan vortex, ρ = 1; L1 of v_φ against the steady profile (quick mode: t = 0.5).",
          thresholds=[Threshold("vphi_l1", "<", 0.15, ALL, M + " (0.09-0.12)")]),
+    Case("gresho", 2, (32, 64), (32, 64, 128), end_quick=0.5, figure="radial", order_metric="vphi_l1",
+         name="gresho-2d-wendland-c6", schemes=("disph",), extra=GRESHO_CONVERGING,
+         setup="The Gresho–Chan vortex as above, with the settings that converge (issue 14 item 5): "
+         + ", ".join(GRESHO_CONVERGING) + ".",
+         thresholds=[Threshold(ORDER + "vphi_l1", ">=", 0.7, ("disph",),
+                               "issue 14 item 5: order ≥ 0.7 from 32 to 128 (the full suite, t = 1)",
+                               full_only=True)]),
     Case("noh", 2, (50,), (50, 100), figure="radial", schemes=EVERY, pa_evolve=False,
          order_metric="post_shock_density_error",
          setup="Noh's implosion, v = -r̂, ρ0 = 1, P0 = 1e-6, γ = 5/3, t = 0.6 (shock at r = 0.2), 50 particles "
@@ -403,10 +419,22 @@ def figure(case: Case, records: dict, out: Path) -> Optional[Path]:
 COMPLETES = Threshold("completes", ">", 0.5, (), "the run reaches time.end without an error", "all")
 
 
-def check_value(th: Threshold, rec: dict):
-    """The value `th` is checked on: 1 or 0 for COMPLETES, else the record's metric (None if absent)."""
+def overall_order(records: list, metric: str) -> Optional[float]:
+    """The order of convergence of |metric| from the coarsest resolution to the finest."""
+    pts = sorted((r["resolution"], abs(r["metrics"][metric])) for r in records if r["metrics"].get(metric))
+    if len(pts) < 2:
+        return None
+    (n0, e0), (n1, e1) = pts[0], pts[-1]
+    return math.log(e0 / e1) / math.log(n1 / n0)
+
+
+def check_value(th: Threshold, rec: dict, records: list = ()):
+    """The value `th` is checked on: 1 or 0 for COMPLETES, an order over `records` (the scheme's
+    records at every resolution) for ORDER thresholds, else the record's metric (None if absent)."""
     if th is COMPLETES:
         return 0.0 if "error" in rec else 1.0
+    if th.metric.startswith(ORDER):
+        return overall_order(records, th.metric[len(ORDER):])
     return rec["metrics"].get(th.metric)
 
 
@@ -449,11 +477,11 @@ def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=s
             for r in res_list:
                 rows.append((s, r, recs[(s, r)]))
             for th in [COMPLETES] + list(c.thresholds):
-                if th is not COMPLETES and s not in th.schemes:
+                if th is not COMPLETES and (s not in th.schemes or (quick and th.full_only)):
                     continue
                 for r in (res_list if th.resolution == "all" else (max(res_list),)):
                     rec = recs[(s, r)]
-                    v = check_value(th, rec)
+                    v = check_value(th, rec, [recs[(s, q)] for q in res_list])
                     ok = th.check(v)
                     passed += ok
                     failed += not ok
