@@ -165,7 +165,7 @@ pub struct NeighbourLists {
 }
 
 /// One chunk: the neighbour entries of its particles one after another, and
-/// where each particle's end.
+/// where each particle's entries end.
 #[derive(Default)]
 pub struct ListChunk {
     entries: Vec<u32>,
