@@ -130,6 +130,11 @@ fn sums<const D: usize, const FLOW: bool>(
     s
 }
 
+/// After this many iterations without an upper bracket on h, a Newton step past 2h doubles h
+/// instead of creeping towards the fixed point. Every step of the full validation suite converged
+/// in at most 12 (their steps.csv), so none of them depends on it.
+const STALLED_ITERATIONS: usize = 16;
+
 /// Solves one particle; `cands` is a scratch buffer.
 #[allow(clippy::too_many_arguments)]
 fn solve_one<const D: usize>(
@@ -215,6 +220,11 @@ fn solve_one<const D: usize>(
             newton
         } else if hi.is_finite() {
             0.5 * (lo + hi)
+        } else if it + 1 >= STALLED_ITERATIONS && newton.is_finite() && newton >= 2.0 * h {
+            // no upper bracket after many iterations, and Newton points past 2h: double. A
+            // particle with a few distant neighbours has y nearly ∝ h^-D, so the fixed point
+            // below moves h by under 1% an iteration (Noh 2-D disph at 100, step 1638)
+            2.0 * h
         } else {
             // no upper bracket yet: step towards the fixed point, at most doubling
             h_target.min(2.0 * h).max(h * 1.0001)
@@ -405,6 +415,48 @@ mod tests {
             max_iterations: 100,
             fixed_h: false,
         }
+    }
+
+    /// A particle whose weight is almost all its own and a close neighbour's, with the
+    /// rest far away and h guessed far too small: below the far ones, y h barely grows with
+    /// h, so the fixed point h = η Z/y moves h by 0.05% an iteration and Newton points far
+    /// past 2h. The solve doubles h instead and converges well within the default 50
+    /// iterations (it crept and gave up before; Noh 2-D disph at 100 did this).
+    #[test]
+    fn a_creeping_fixed_point_still_converges_within_the_default_iterations() {
+        let mut x: Vec<[f64; 1]> = vec![[0.0], [1e-4]];
+        x.extend((0..20).map(|k| [1.0 + 0.1 * k as f64]));
+        x.extend((0..20).map(|k| [-1.0 - 0.1 * k as f64]));
+        let n = x.len();
+        let mut p = Particles::from_state(
+            x,
+            vec![[0.0]; n],
+            vec![1.0; n],
+            vec![1.0; n],
+            vec![1e-3; n],
+            (0..n as u64).collect(),
+        );
+        p.weight = p.mass.clone();
+        let k = Kernel::new(KernelKind::CubicSpline, 1);
+        // (Z_0 + Z_1) W(0, h) h = 0.999 η: just short of the target while the pair is close
+        p.weight[1] = 0.999 * ETA / k.w(0.0, 1.0) - 1.0;
+        assert!(p.weight[1] > 0.0);
+        let mut grid = CellGrid::default();
+        grid.build(&p.position, &p.id, CellFrame::around(&p.position, 0.1));
+        let s = SmoothingSettings {
+            tolerance: 1e-6,
+            max_iterations: 50,
+            ..settings()
+        };
+        let report = solve(&mut p, &grid, &k, &s, Reach(f64::INFINITY), Some(&[0])).unwrap();
+        assert!(
+            report.max_iterations < 40,
+            "{} iterations",
+            report.max_iterations
+        );
+        let y = direct_y(&p, &k, 0);
+        assert!((p.h[0] / (ETA * p.weight[0] / y) - 1.0).abs() < 1e-6);
+        assert!(p.h[0] > 0.1, "h = {} is not past the close pair", p.h[0]);
     }
 
     /// y_i = Σ_j Z_j W(r_ij, h_i) by a direct sum over every particle.
