@@ -162,13 +162,9 @@ def run_vesph_sedov(scheme: str, threads: int, resolution: int, t_end: float) ->
             "shock_radius_error": r["shock_radius_error"]}
 
 
-def run_swift_sedov(binary: Path, params: Path, threads: int, workdir: Path, tag: str, extra: list) -> dict:
-    """SWIFT's run of the same blast to time_end with its limiter (--limiter): the summed wall-clock
-    time and updates of every step in timesteps.txt, step 0 included (vesph's run includes its first
-    force evaluation too)."""
-    d = workdir / tag
-    d.mkdir(parents=True)
-    cmd = [str(binary), "--hydro", "--limiter", f"--threads={threads}", "--no-io", *extra, str(params)]
+def swift_timesteps(cmd: list, d: Path) -> list:
+    """Runs SWIFT's command `cmd` in directory `d` (its output in d/swift.log); returns the rows of
+    the timesteps*.txt it wrote, or stops with SWIFT's last lines."""
     with open(d / "swift.log", "w") as log:
         rc = subprocess.run(cmd, cwd=d, stdout=log, stderr=subprocess.STDOUT).returncode
     if rc != 0:
@@ -177,7 +173,17 @@ def run_swift_sedov(binary: Path, params: Path, threads: int, workdir: Path, tag
     ts = sorted(d.glob("timesteps*.txt"))
     if not ts:
         fail(f"SWIFT wrote no timesteps*.txt in {d}", 1)
-    rows = parse_timesteps(ts[0])
+    return parse_timesteps(ts[0])
+
+
+def run_swift_sedov(binary: Path, params: Path, threads: int, workdir: Path, tag: str, extra: list) -> dict:
+    """SWIFT's run of the same blast to time_end with its limiter (--limiter): the summed wall-clock
+    time and updates of every step in timesteps.txt, step 0 included (vesph's run includes its first
+    force evaluation too)."""
+    d = workdir / tag
+    d.mkdir(parents=True)
+    cmd = [str(binary), "--hydro", "--limiter", f"--threads={threads}", "--no-io", *extra, str(params)]
+    rows = swift_timesteps(cmd, d)
     return {"seconds": sum(r[3] for r in rows) / 1e3, "updates": sum(r[2] for r in rows), "steps": len(rows)}
 
 
@@ -258,17 +264,9 @@ def run_swift(binary: Path, params: Path, threads: int, steps: int, n: int, work
     d.mkdir(parents=True)
     cmd = ["/usr/bin/time", "-v", "-o", str(d / "time.txt"), str(binary), "--hydro", f"--threads={threads}",
            "-n", str(steps), "--no-io", *extra, str(params)]
-    with open(d / "swift.log", "w") as log:
-        rc = subprocess.run(cmd, cwd=d, stdout=log, stderr=subprocess.STDOUT).returncode
-    if rc != 0:
-        tail = (d / "swift.log").read_text().strip().splitlines()[-5:]
-        fail(f"SWIFT failed (rc {rc}) in {d}: " + " | ".join(tail), 1)
-    ts = sorted(d.glob("timesteps*.txt"))
-    if not ts:
-        fail(f"SWIFT wrote no timesteps*.txt in {d}", 1)
-    rows = [r for r in parse_timesteps(ts[0]) if 1 <= r[0] <= steps]
+    rows = [r for r in swift_timesteps(cmd, d) if 1 <= r[0] <= steps]
     if len(rows) < steps:
-        fail(f"SWIFT reported {len(rows)} of steps 1..{steps} in {ts[0]}", 1)
+        fail(f"SWIFT reported {len(rows)} of steps 1..{steps} in {d}", 1)
     m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", (d / "time.txt").read_text())
     wall = [r[3] / 1e3 for r in rows]
     upd = [r[2] for r in rows]
