@@ -104,12 +104,10 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
         let receives_i = receives(i);
         neighbours.clear();
         let mut test = |j: usize| {
-            let dx = sub(&xi, &p.position[j]);
-            let r2 = dot(&dx, &dx);
-            // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out duplicates
-            let inv_min = inv_i.min(inv_support[j]);
-            if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 && (receives_i || receives(j)) {
-                neighbours.push((j as u32, r2));
+            if let Some(r2) = pair_r2(&p.position, inv_support, &xi, inv_i, j) {
+                if receives_i || receives(j) {
+                    neighbours.push((j as u32, r2));
+                }
             }
         };
         for &j in &slots[s + 1..end] {
@@ -131,6 +129,24 @@ fn cell_task<const D: usize, L: PairLaw<D>>(
     interactions
 }
 
+/// r² when entry j at `position[j]` pairs with a particle at `xi` of 1/H `inv_i`:
+/// 0 < r < max(H_i, H_j), which is r min(1/H_i, 1/H_j) < 1 (r > 0 leaves out i
+/// itself and anything on top of it). The one pair criterion of the force pass
+/// and of the limiter, which sees the same neighbours.
+#[inline(always)]
+pub fn pair_r2<const D: usize>(
+    position: &[Vector<D>],
+    inv_support: &[f64],
+    xi: &Vector<D>,
+    inv_i: f64,
+    j: usize,
+) -> Option<f64> {
+    let dx = sub(xi, &position[j]);
+    let r2 = dot(&dx, &dx);
+    let inv_min = inv_i.min(inv_support[j]);
+    (r2 * inv_min * inv_min < 1.0 && r2 > 0.0).then_some(r2)
+}
+
 /// The gather for one active particle i, for passes where only some
 /// particles are active (individual time steps): its neighbours with
 /// r < max(H_i, H_j) in the cells' order, and only i's share of each pair.
@@ -146,11 +162,7 @@ fn gather_one<const D: usize, L: PairLaw<D>>(
     let (xi, inv_i) = (p.position[i], inv_support[i]);
     neighbours.clear();
     pass.grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
-        let dx = sub(&xi, &p.position[j]);
-        let r2 = dot(&dx, &dx);
-        // r < max(H_i, H_j)  <=>  r min(1/H_i, 1/H_j) < 1; r > 0 leaves out i itself
-        let inv_min = inv_i.min(inv_support[j]);
-        if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
+        if let Some(r2) = pair_r2(&p.position, inv_support, &xi, inv_i, j) {
             neighbours.push((j as u32, r2));
         }
     });
@@ -389,65 +401,51 @@ impl<const D: usize> ForcePass<'_, D> {
             // the pass reads none of the fields written
             unsafe { self.out.reset(i as usize, p.sound_speed[i as usize]) }
         });
-        if let (true, Some(lists)) = (self.subset, self.lists) {
-            // as below, in chunks, each keeping its particles' neighbours
-            return self
-                .active
+        let interactions = if self.subset {
+            // only some particles are active: a gather over them visits fewer
+            // candidates than the pair tasks, which walk every particle near one.
+            // In chunks, each keeping its particles' neighbours when asked to
+            self.active
                 .par_chunks(LIST_CHUNK)
                 .enumerate()
                 .map(|(c, chunk)| {
-                    let mut list = lists.chunk(c);
+                    let mut list = self.lists.map(|l| l.chunk(c));
                     NEIGHBOURS.with(|b| {
                         let b = &mut b.borrow_mut();
                         let mut interactions = 0;
                         for &i in chunk {
                             interactions += gather_one(i as usize, self, law, b);
-                            list.push(b.iter().map(|&(j, _)| j));
+                            if let Some(list) = list.as_mut() {
+                                list.push(b.iter().map(|&(j, _)| j));
+                            }
                         }
                         interactions
                     })
                 })
                 .sum::<u64>()
-                + self.finish_all();
-        }
-        if self.subset {
-            // only some particles are active: a gather over them visits fewer
-            // candidates than the pair tasks, which walk every particle near one
-            return self
-                .active
-                .par_iter()
-                .map(|&i| {
-                    NEIGHBOURS.with(|b| gather_one(i as usize, self, law, &mut b.borrow_mut()))
-                })
-                .sum::<u64>()
-                + self.finish_all();
-        }
-        let mut interactions = 0;
-        for colour in self.schedule.colours() {
-            interactions += colour
-                .par_iter()
-                .map(|&task| {
-                    NEIGHBOURS.with(|b| {
-                        let b = &mut b.borrow_mut();
-                        let cells = self.schedule.cells(task);
-                        cells
-                            .iter()
-                            .map(|&c| cell_task(c as usize, self, law, b))
-                            .sum::<u64>()
+        } else {
+            let mut interactions = 0;
+            for colour in self.schedule.colours() {
+                interactions += colour
+                    .par_iter()
+                    .map(|&task| {
+                        NEIGHBOURS.with(|b| {
+                            let b = &mut b.borrow_mut();
+                            let cells = self.schedule.cells(task);
+                            cells
+                                .iter()
+                                .map(|&c| cell_task(c as usize, self, law, b))
+                                .sum::<u64>()
+                        })
                     })
-                })
-                .sum::<u64>();
-        }
-        interactions + self.finish_all()
-    }
-
-    /// Turns every active particle's summed force into its acceleration; returns 0.
-    fn finish_all(&self) -> u64 {
-        let p = self.parts;
+                    .sum::<u64>();
+            }
+            interactions
+        };
         self.active.par_iter().for_each(|&i| {
             // SAFETY: the indices in `active` are distinct owned particles
             unsafe { self.out.finish(i as usize, p.mass[i as usize]) }
         });
-        0
+        interactions
     }
 }

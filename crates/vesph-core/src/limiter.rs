@@ -24,7 +24,8 @@ use std::sync::{Mutex, MutexGuard};
 use rayon::prelude::*;
 
 use crate::cells::CellGrid;
-use crate::geometry::{dot, sub, Vector};
+use crate::force::pair_r2;
+use crate::geometry::Vector;
 use crate::timeline::LIMITER_RATIO;
 
 thread_local! {
@@ -68,12 +69,8 @@ pub fn limit<const D: usize>(
                 let i = i as usize;
                 let xi = nb.position[i];
                 let inv_i = nb.inv_support[i];
-                // the force pass's neighbours: r > 0 leaves out i and any particle on top of it
                 nb.grid.for_each_pair_candidate(&xi, 1.0 / inv_i, |j| {
-                    let d = sub(&xi, &nb.position[j]);
-                    let r2 = dot(&d, &d);
-                    let inv_min = inv_i.min(nb.inv_support[j]);
-                    if r2 * inv_min * inv_min < 1.0 && r2 > 0.0 {
+                    if pair_r2(nb.position, nb.inv_support, &xi, inv_i, j).is_some() {
                         neighbours.push(j as u32);
                     }
                 });

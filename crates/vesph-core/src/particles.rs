@@ -499,23 +499,17 @@ impl<const D: usize> Particles<D> {
     }
 
     /// Appends a ghost copy of each origin's owned particle, shifted by its
-    /// shift, in the origins' order (field after field: each is one pass).
+    /// shift, in the origins' order: the entries, then [`Self::refresh_ghosts`].
+    /// Call with no ghosts present.
     pub fn push_ghosts(&mut self, origins: &[GhostOrigin<D>]) {
-        let pos = &mut self.position;
-        pos.reserve(origins.len());
-        for o in origins {
-            let mut x = pos[o.source];
-            for k in 0..D {
-                x[k] += o.shift[k];
-            }
-            pos.push(x);
-        }
-        for_each_copied_field!(self, v => {
-            v.reserve(origins.len());
-            for o in origins {
-                v.push(v[o.source]);
-            }
-        });
+        debug_assert_eq!(self.len(), self.n_owned, "push_ghosts with ghosts present");
+        let Some(first) = origins.first() else {
+            return;
+        };
+        let (len, s) = (self.n_owned + origins.len(), first.source);
+        self.position.resize(len, self.position[s]);
+        for_each_copied_field!(self, v => v.resize(len, v[s]));
+        self.refresh_ghosts(origins);
     }
 
     /// Copies every neighbour-visible field from its source into each ghost.

@@ -493,8 +493,6 @@ impl<const D: usize> Simulation<D> {
     /// volumes solve only the active particles' volumes; the others keep
     /// their drifted ones.
     fn compute_derivatives(&mut self, subset: bool) -> Result<()> {
-        // the particles moved since any neighbour lists were kept
-        self.limiter_scratch.lists.forget();
         self.neighbours_and_volumes(subset)?;
         self.forces()
     }
