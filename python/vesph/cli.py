@@ -175,6 +175,14 @@ def cmd_bench(args) -> int:
     if min(threads) < 0:
         raise InputError(f"--threads must be thread counts >= 0 (0 = all cores), got {args.threads}")
     threads = list(dict.fromkeys(capped_threads(t, "--threads") for t in threads))
+    if args.gravity:
+        from . import bench_gravity
+
+        acc = bench_gravity.accuracy(args.n or 10**5, threads[0])
+        cost = bench_gravity.against_hydro(args.resolution if args.resolution != 24 else 124, threads[0])
+        print(json.dumps({"accuracy": acc, "against_hydro": cost}, indent=2) if args.json
+              else bench_gravity.format_report(acc, cost))
+        return 0
     if args.timesteps:
         from . import bench_timesteps
 
@@ -293,7 +301,13 @@ def main(argv=None) -> int:
     b.add_argument("--scaling", action="store_true", help="time per update for N = 10^4 ... 10^7")
     b.add_argument("--timesteps", action="store_true",
                    help="individual against global time steps on the 3-D Sedov blast (default scheme ssph)")
-    b.add_argument("--resolution", type=int, default=24, help="--timesteps: particles per box side (default 24)")
+    b.add_argument("--gravity", action="store_true",
+                   help="the self-gravity tree: its force errors against direct summation on a Plummer sphere of "
+                   "--n particles (default 10^5) for each opening criterion, with their cost; and one gravity pass "
+                   "against one disph hydro step on an Evrard sphere (--resolution lattice points per side, "
+                   "default 124: 10^6 particles)")
+    b.add_argument("--resolution", type=int, default=24, help="--timesteps: particles per box side (default 24); "
+                   "--gravity: lattice points per side of the Evrard sphere (default 124)")
     b.add_argument("--ranks", help="comma-separated MPI rank counts, e.g. 1,2: strong scaling of one box "
                    "(default N 10^5; an MPI build and mpirun; --threads' first value per rank)")
     b.set_defaults(func=cmd_bench)

@@ -125,7 +125,7 @@ for _d in _engine.settings():
         _section, _key = _d["name"].split(".")
         SCHEMA.setdefault(_section, {})[_key] = _engine_key(_d)
 SCHEMA = {sec: SCHEMA[sec] for sec in ("problem", "initial_conditions", "time", "output", "hydro", "viscosity",
-                                         "conduction", "run", "scheme")}
+                                         "conduction", "gravity", "external", "run", "scheme")}
 SCHEMA["scheme"]["name"] = Key("str", SCHEMA["scheme"]["name"].default, SCHEMA["scheme"]["name"].doc,
                                choices=tuple(SCHEME_KEYS), variants=SCHEME_KEYS)
 

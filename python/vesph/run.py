@@ -234,7 +234,7 @@ class StepLog:
     smoothing-length and scheme-solver iterations with the solver residual."""
 
     COLUMNS = ("step", "time", "dt", "h_iterations", "solver_iterations", "solver_residual",
-               "kinetic", "internal", "energy", "energy_drift", "momentum_x", "momentum_y", "momentum_z")
+               "kinetic", "internal", "potential", "energy", "energy_drift", "momentum_x", "momentum_y", "momentum_z")
 
     def __init__(self, path: Path, e0: float, resume_step: Optional[int] = None, enabled: bool = True):
         self.path, self.e0, self.enabled = path, e0, enabled

@@ -73,6 +73,7 @@ FIELDS = {
     "volumes": "Volumes",
     "weights": "Weights",
     "smoothed_weights": "SmoothedWeights",
+    "potentials": "Potentials",
 }
 
 #: other names of the same datasets in GADGET/SWIFT initial-condition files
@@ -155,6 +156,8 @@ def _dataset_units(dim: int, scheme: str, params: dict) -> dict:
         "Pressures": ({"M": 1.0, "L": 2.0 - d, "t": -2.0}, "Pressures of the particles"),
         "ParticleIDs": ({}, "Unique IDs of the particles"),
         "Volumes": ({"L": d}, f"Volume elements V = Z / y of the particles (length^{dim})"),
+        "Potentials": ({"L": 2.0, "t": -2.0}, "Gravitational potentials of the particles (self-gravity plus "
+                       "the external potential)"),
     }
     z = _weight_units(scheme, dim, params)
     what = "" if z is not None else " (units depend on the scheme; unknown here, marked dimensionless)"

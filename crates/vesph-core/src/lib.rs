@@ -21,6 +21,7 @@
 //! - [`scheme`]: how each member of the family obtains its volumes
 //!   (`ssph`, `disph`, `pa`, and `volume/` with its matrix and cell colouring);
 //! - [`force`]: the force and heating pass shared by every scheme;
+//! - [`gravity`]: self-gravity (a Barnes–Hut tree) and external potentials;
 //! - [`limiter`]: the Saitoh & Makino time-step limiter for individual steps.
 //!
 //! **Integration and state** (how a run advances):
@@ -49,6 +50,7 @@
 pub mod conduction;
 pub mod eos;
 pub mod force;
+pub mod gravity;
 pub mod kernel;
 pub mod limiter;
 pub mod scheme;

@@ -376,6 +376,9 @@ particle_fields! {
         switch_div_v: f64 = 0.0;
         /// the time at which the viscosity switch last saw `switch_div_v`
         switch_time: f64 = 0.0;
+        /// the gravitational potential φ at the particle (self-gravity plus the
+        /// external potential, `crate::gravity`), from the last force pass
+        potential: f64 = 0.0, [transient];
         /// the dissipative part of dU/dt: artificial viscosity and conduction
         dissipative_heating: f64 = 0.0, [was "viscous_heating"];
         /// a scheme's own evolved variable (Z for `pa` evolve, V for `volume`), kicked

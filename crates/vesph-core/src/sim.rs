@@ -30,6 +30,7 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::force;
 use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
+use crate::gravity::{ExternalKind, ExternalPotential, GravitySettings, Opening, Tree};
 use crate::kernel::{Kernel, KernelKind};
 use crate::particles::{Column, Particles};
 use crate::scheme::{Scheme, SchemeChoice, VolumePass, VolumeReport};
@@ -89,6 +90,12 @@ pub struct Config {
     pub viscosity: Viscosity,
     /// artificial conduction of u (Price 2008)
     pub conduction: Conduction,
+    /// the hydrodynamic forces and heating (off: gravity only, collisionless)
+    pub hydro_forces: bool,
+    /// self-gravity
+    pub gravity: GravitySettings,
+    /// an external potential
+    pub external: ExternalPotential,
     /// Courant factor C in Δt = C h / v_sig
     pub cfl: f64,
     /// a fixed global step instead of the CFL condition (tests, convergence studies)
@@ -131,6 +138,21 @@ impl Default for Config {
                 alpha: f64::NAN,
                 pressure_jump_power: f64::NAN,
             },
+            hydro_forces: true,
+            gravity: GravitySettings {
+                enabled: false,
+                g: f64::NAN,
+                softening: f64::NAN,
+                opening_angle: f64::NAN,
+                force_accuracy: f64::NAN,
+                eta: f64::NAN,
+            },
+            external: ExternalPotential {
+                kind: ExternalKind::None,
+                mass: f64::NAN,
+                scale: f64::NAN,
+                centre: [f64::NAN; 3],
+            },
             cfl: f64::NAN,
             fixed_dt: None,
             dt_max: f64::NAN,
@@ -154,12 +176,14 @@ pub struct Totals<const D: usize> {
     pub kinetic: f64,
     /// Σ U, the thermal energy
     pub internal: f64,
+    /// the gravitational potential energy, ½ Σ m φ_self + Σ m φ_ext (0 without gravity)
+    pub potential: f64,
 }
 
 impl<const D: usize> Totals<D> {
-    /// The total energy, kinetic plus thermal.
+    /// The total energy: kinetic, thermal and potential.
     pub fn energy(&self) -> f64 {
-        self.kinetic + self.internal
+        self.kinetic + self.internal + self.potential
     }
 }
 
@@ -230,6 +254,8 @@ pub struct Simulation<const D: usize> {
     all_active: bool,
     /// the limiter's work arrays (individual steps only)
     limiter_scratch: LimiterScratch,
+    /// the self-gravity tree, rebuilt at every force pass
+    tree: Tree<D>,
     pool: rayon::ThreadPool,
     /// the other ranks (one process: [`Serial`]) and this rank's stretch of the curve
     comm: Arc<dyn Comm>,
@@ -286,7 +312,47 @@ fn take_own_share<const D: usize>(
     domain
 }
 
-/// Checks the settings for values the engine cannot use.
+/// Refuses self-gravity and external potentials where they cannot run: in
+/// fewer than 3 dimensions (a plane or a line of point masses with 3-D
+/// gravity is not a problem anyone means), with a periodic axis (that needs
+/// Ewald summation or a particle mesh), and on more than one MPI rank (the
+/// tree is not distributed yet).
+fn check_gravity<const D: usize>(
+    config: &Config,
+    sim_box: &SimBox<D>,
+    comm: &dyn Comm,
+) -> Result<()> {
+    let (gravity, external) = (config.gravity.enabled, config.external.is_on());
+    if !(gravity || external) {
+        return Ok(());
+    }
+    let what = if gravity {
+        "self-gravity"
+    } else {
+        "an external potential"
+    };
+    if D != 3 {
+        return Err(Error::invalid(format!(
+            "{what} runs in 3-D only, not {D}-D"
+        )));
+    }
+    if gravity {
+        if let Some(k) = (0..D).find(|&k| sim_box.periodic[k]) {
+            return Err(Error::invalid(format!(
+                "self-gravity needs a box with no periodic axis, but axis {k} is periodic \
+                 (periodic gravity, Ewald or a particle mesh, is not implemented)"
+            )));
+        }
+        if comm.size() > 1 {
+            return Err(Error::invalid(format!(
+                "self-gravity runs on one MPI rank only (the tree is not distributed yet); got {} ranks",
+                comm.size()
+            )));
+        }
+    }
+    Ok(())
+}
+
 impl<const D: usize> Simulation<D> {
     /// Validates the initial conditions, orders them along the space-filling
     /// curve and computes the first volumes and forces.
@@ -304,6 +370,7 @@ impl<const D: usize> Simulation<D> {
         }
         ic.validate()?;
         let b = ic.sim_box;
+        check_gravity::<D>(&config, &b, comm.as_ref())?;
         let mut parts = ic.into_particles(config.smoothing.eta);
         let domain = take_own_share(&mut parts, &b, comm.as_ref());
         let n = parts.n_owned;
@@ -328,6 +395,7 @@ impl<const D: usize> Simulation<D> {
             all_active: false,
             // the limiter's scratch is only allocated when individual steps use it
             limiter_scratch: LimiterScratch::default(),
+            tree: Tree::default(),
             pool,
             comm,
             domain,
@@ -607,6 +675,7 @@ impl<const D: usize> Simulation<D> {
             let reach = (self.max_support() / self.grid.cell_size() * (1.0 + 1e-9)).ceil();
             self.schedule.build(&self.grid, reach as usize);
         }
+        self.walk_gravity();
         let keep = subset
             && individual::keeps_neighbour_lists(
                 self.config.limiter,
@@ -636,7 +705,19 @@ impl<const D: usize> Simulation<D> {
             out: &out,
         };
         let scheme = &self.scheme;
-        let interactions = self.pool.install(|| scheme.forces(&pass));
+        let interactions = if self.config.hydro_forces {
+            self.pool.install(|| scheme.forces(&pass))
+        } else {
+            for &i in &self.active {
+                let i = i as usize;
+                let p = &mut self.parts;
+                p.acceleration[i] = [0.0; D];
+                (p.heating[i], p.dissipative_heating[i], p.div_v_volume[i]) = (0.0, 0.0, 0.0);
+                p.signal_velocity[i] = 0.0;
+            }
+            0
+        };
+        self.add_gravity();
         let pa = &self.parts;
         let bad = self.active.iter().find(|&&i| {
             let i = i as usize;
@@ -657,6 +738,67 @@ impl<const D: usize> Simulation<D> {
         self.timings.substeps += 1;
         self.timings.forces += clock.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Self-gravity for the active particles, before the hydrodynamic pass
+    /// overwrites their accelerations: the tree over every owned particle,
+    /// walked with the relative criterion against each particle's last
+    /// acceleration (`crate::gravity::Opening`). [`Self::add_gravity`] adds
+    /// the result after the hydrodynamic pass.
+    fn walk_gravity(&mut self) {
+        let gravity = self.config.gravity;
+        if !gravity.enabled {
+            return;
+        }
+        let n = self.parts.n_owned;
+        let p = &self.parts;
+        let opening = if gravity.force_accuracy > 0.0 {
+            Opening::Relative {
+                alpha: gravity.force_accuracy,
+                previous: &p.acceleration[..n],
+                theta: gravity.opening_angle,
+            }
+        } else {
+            Opening::Geometric(gravity.opening_angle)
+        };
+        let (tree, wanted) = (
+            &mut self.tree,
+            (!self.all_active).then_some(&self.is_active[..]),
+        );
+        self.pool.install(|| {
+            tree.build(&p.position[..n], &p.mass[..n]);
+            tree.walk(gravity.g, gravity.softening, opening, wanted);
+        });
+    }
+
+    /// Adds self-gravity (from [`Self::walk_gravity`]) and the external
+    /// potential to the active particles' accelerations, and sets their potentials.
+    fn add_gravity(&mut self) {
+        let (gravity, external) = (self.config.gravity, self.config.external);
+        let p = &mut self.parts;
+        if gravity.enabled {
+            let wanted = (!self.all_active).then_some(&self.is_active[..]);
+            self.tree.for_each_result(wanted, |i, a, phi| {
+                for k in 0..D {
+                    p.acceleration[i][k] += a[k];
+                }
+                p.potential[i] = phi;
+            });
+        }
+        if external.is_on() {
+            for &i in &self.active {
+                let i = i as usize;
+                let (a, phi) = external.at(&p.position[i], gravity.g);
+                for k in 0..D {
+                    p.acceleration[i][k] += a[k];
+                }
+                p.potential[i] = if gravity.enabled {
+                    p.potential[i] + phi
+                } else {
+                    phi
+                };
+            }
+        }
     }
 
     /// Density, pressure, sound speed and the Balsara switch from the volumes.
@@ -728,6 +870,14 @@ impl<const D: usize> Simulation<D> {
         let rate = p.heating[i].abs();
         if rate > 0.0 {
             dt = dt.min(0.5 * p.thermal_energy[i] / rate);
+        }
+        let gravity = &self.config.gravity;
+        if gravity.enabled || self.config.external.is_on() {
+            // Δt ≤ (2 η ε / |a|)^(1/2) (Springel 2005, eq. 34)
+            let a = crate::geometry::dot(&p.acceleration[i], &p.acceleration[i]).sqrt();
+            if a > 0.0 {
+                dt = dt.min((2.0 * gravity.eta * gravity.softening / a).sqrt());
+            }
         }
         dt.min(self.config.dt_max)
     }
@@ -868,12 +1018,20 @@ impl<const D: usize> Simulation<D> {
     /// Mass, momentum, kinetic and internal energy of the owned particles.
     pub fn totals(&self) -> Totals<D> {
         let p = &self.parts;
-        // [mass, kinetic, internal, momentum...]: the same bits on any rank count
+        let (g, external) = (self.config.gravity.g, self.config.external);
+        // [mass, kinetic, internal, momentum..., potential]: the same bits on any rank count
         let sums = self.pool.install(|| {
-            order_free_sums::<6>(self.comm.as_ref(), p.n_owned, |i| {
+            order_free_sums::<7>(self.comm.as_ref(), p.n_owned, |i| {
                 let m = p.mass[i];
                 let v = p.velocity[i];
-                let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0];
+                let phi_external = if external.is_on() {
+                    external.at(&p.position[i], g).1
+                } else {
+                    0.0
+                };
+                let e_pot =
+                    m * crate::gravity::potential_energy_weight(p.potential[i], phi_external);
+                let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0, e_pot];
                 let mut v2 = 0.0;
                 for k in 0..D {
                     t[3 + k] = m * v[k];
@@ -888,6 +1046,7 @@ impl<const D: usize> Simulation<D> {
             momentum: std::array::from_fn(|k| sums[3 + k]),
             kinetic: sums[1],
             internal: sums[2],
+            potential: sums[6],
         }
     }
 }

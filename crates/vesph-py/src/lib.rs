@@ -374,13 +374,16 @@ impl Engine {
             d.set_item("smoothed_weights", scalar(&p.smoothed))?;
             d.set_item("sound_speeds", scalar(&p.sound_speed))?;
             d.set_item("heating", scalar(&p.heating))?;
+            if s.config.gravity.enabled || s.config.external.is_on() {
+                d.set_item("potentials", scalar(&p.potential))?;
+            }
             d.set_item("ids", PyArray1::from_slice(py, &p.id[..n]))?;
             d.set_item("neighbours", PyArray1::from_slice(py, &p.neighbours[..n]))?;
         });
         Ok(d)
     }
 
-    /// Conserved totals: mass, momentum (list), kinetic, internal and total energy.
+    /// Conserved totals: mass, momentum (list), kinetic, internal, potential and total energy.
     fn totals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         dispatch!(&self.inner, s => {
@@ -389,6 +392,7 @@ impl Engine {
             d.set_item("momentum", t.momentum.to_vec())?;
             d.set_item("kinetic", t.kinetic)?;
             d.set_item("internal", t.internal)?;
+            d.set_item("potential", t.potential)?;
             d.set_item("energy", t.energy())?;
         });
         Ok(d)
@@ -396,7 +400,7 @@ impl Engine {
 
     /// The per-step log since the last call, as a dict of equal-length lists
     /// (step, time, dt, h_iterations, solver_iterations, solver_residual,
-    /// kinetic, internal, energy, momentum_x/y/z); the log is emptied.
+    /// kinetic, internal, potential, energy, momentum_x/y/z); the log is emptied.
     fn drain_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         dispatch!(&mut self.inner, s => {
@@ -409,6 +413,7 @@ impl Engine {
             d.set_item("solver_residual", log.iter().map(|r| r.volume.solver_residual).collect::<Vec<_>>())?;
             d.set_item("kinetic", log.iter().map(|r| r.totals.kinetic).collect::<Vec<_>>())?;
             d.set_item("internal", log.iter().map(|r| r.totals.internal).collect::<Vec<_>>())?;
+            d.set_item("potential", log.iter().map(|r| r.totals.potential).collect::<Vec<_>>())?;
             d.set_item("energy", log.iter().map(|r| r.totals.energy()).collect::<Vec<_>>())?;
             for (k, axis) in ["momentum_x", "momentum_y", "momentum_z"].iter().enumerate().take(s.parts.position.first().map_or(0, |x| x.len())) {
                 d.set_item(*axis, log.iter().map(|r| r.totals.momentum[k]).collect::<Vec<_>>())?;
@@ -597,6 +602,65 @@ fn kernel_values<'py>(
     Ok((w.into_pyarray(py), kernel.support_ratio()))
 }
 
+/// The softened gravitational field of point masses in 3-D, by the engine's
+/// tree at `opening_angle` (0: by direct summation over every pair), on
+/// `threads` threads (0: all cores); with `force_accuracy` > 0 and
+/// `previous` accelerations (N, 3), by the relative criterion against them:
+/// (accelerations (N, 3), potentials (N,), seconds). For measuring the
+/// tree's accuracy and cost (`vesph bench --gravity`).
+#[pyfunction]
+#[pyo3(signature = (positions, masses, *, g, softening, opening_angle, force_accuracy=0.0, previous=None, threads=0))]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn gravity_field<'py>(
+    py: Python<'py>,
+    positions: PyReadonlyArray2<'py, f64>,
+    masses: PyReadonlyArray1<'py, f64>,
+    g: f64,
+    softening: f64,
+    opening_angle: f64,
+    force_accuracy: f64,
+    previous: Option<PyReadonlyArray2<'py, f64>>,
+    threads: usize,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<f64>>, f64)> {
+    let x = vectors::<3>("positions", &positions)?;
+    let previous = match &previous {
+        Some(a) if force_accuracy > 0.0 => Some(vectors::<3>("previous", a)?),
+        _ => None,
+    };
+    if previous.as_ref().is_some_and(|a| a.len() != x.len()) {
+        return Err(PyValueError::new_err(
+            "previous accelerations and positions differ in length",
+        ));
+    }
+    let m = masses.as_slice()?.to_vec();
+    if m.len() != x.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} positions but {} masses",
+            x.len(),
+            m.len()
+        )));
+    }
+    if !(softening > 0.0 && g > 0.0 && (0.0..1.0).contains(&opening_angle)) {
+        return Err(PyValueError::new_err(format!(
+            "gravity_field needs softening > 0, g > 0 and 0 <= opening_angle < 1; got {softening}, {g}, {opening_angle}"
+        )));
+    }
+    let (field, seconds) = py
+        .detach(|| {
+            let relative = previous.as_deref().map(|a| (force_accuracy, a));
+            vesph_core::gravity::field(&x, &m, g, softening, opening_angle, relative, threads)
+        })
+        .map_err(to_py)?;
+    let n = field.len();
+    let acc: Vec<f64> = field.iter().flat_map(|f| f.0).collect();
+    let pot: Vec<f64> = field.iter().map(|f| f.1).collect();
+    Ok((
+        acc.into_pyarray(py).reshape([n, 3])?.into_any(),
+        pot.into_pyarray(py),
+        seconds,
+    ))
+}
+
 /// Whether this build of the engine has MPI (cargo feature `mpi`).
 #[pyfunction]
 fn mpi_compiled() -> bool {
@@ -636,6 +700,7 @@ fn _engine(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
     m.add_function(wrap_pyfunction!(mpi_compiled, m)?)?;
     m.add_function(wrap_pyfunction!(kernel_values, m)?)?;
+    m.add_function(wrap_pyfunction!(gravity_field, m)?)?;
     m.add_function(wrap_pyfunction!(settings, m)?)?;
     m.add_function(wrap_pyfunction!(schemes, m)?)?;
     m.add_function(wrap_pyfunction!(mpi_init, m)?)?;

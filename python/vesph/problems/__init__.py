@@ -8,7 +8,7 @@ from typing import Callable, Dict
 
 from .base import Problem, ProblemSpec
 from ..errors import InputError
-from . import contact, gresho, kh, noh, sedov, shocktube, square, toro, tube_metrics
+from . import contact, gresho, kh, noh, sedov, selfgravity, shocktube, square, toro, tube_metrics
 
 #: every built-in problem: its generator, parameter defaults, metrics, dimensions, one line about it
 #: and (radial problems) the validation figure's reference profile
@@ -34,6 +34,12 @@ SPECS: Dict[str, ProblemSpec] = {s.name: s for s in (
     ProblemSpec("gresho", gresho.make, gresho.DEFAULTS, gresho.metrics, (2,),
                 "the Gresho-Chan vortex, a steady rotating flow", profile=gresho.PROFILE),
     ProblemSpec("noh", noh.make, noh.DEFAULTS, noh.metrics, (2,), "Noh's implosion, cold gas streaming inwards"),
+    ProblemSpec("plummer", selfgravity.plummer, selfgravity.PLUMMER_DEFAULTS, selfgravity.plummer_metrics, (3,),
+                "a Plummer sphere in virial equilibrium, gravity only (collisionless)"),
+    ProblemSpec("polytrope", selfgravity.polytrope, selfgravity.POLYTROPE_DEFAULTS, selfgravity.polytrope_metrics,
+                (3,), "the n = 1 polytrope in hydrostatic equilibrium (Lane-Emden), self-gravitating"),
+    ProblemSpec("evrard", selfgravity.evrard, selfgravity.EVRARD_DEFAULTS, selfgravity.evrard_metrics, (3,),
+                "Evrard's (1988) adiabatic collapse of a cold gas sphere, rho ~ 1/r, self-gravitating"),
 )}
 
 #: problem name -> generator(dim, resolution, gamma) -> Problem

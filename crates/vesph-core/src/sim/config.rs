@@ -4,6 +4,7 @@
 use super::Config;
 use crate::eos::EosChoice;
 use crate::error::{Error, Result};
+use crate::gravity::ExternalKind;
 use crate::kernel::KernelKind;
 use crate::scheme::SchemeChoice;
 use crate::settings::{Default, Key, Rule, Settings, Value};
@@ -49,6 +50,19 @@ impl Settings for Config {
         Key::new("viscosity.decay_length", Default::Float(0.05), Rule::above(0.0, false), "time-dependent viscosity: l in the decay time tau = H / (2 l v_sig), Cullen & Dehnen 2010"),
         Key::new("conduction.alpha", Default::Float(8.0), Rule::above(0.0, true), "artificial conduction of u (Price 2008) between pairs that do not approach, alpha_u sqrt(|p_i - p_j| / rho_ij) (|p_i - p_j| / (p_i + p_j))^k: off in pressure equilibrium, on at blasts and shocks; 0 turns it off; the default 8 with k = 2 is chosen by measurement (docs/formulations.md section 5)"),
         Key::new("conduction.pressure_jump_power", Default::Float(2.0), Rule::above(0.0, true), "the power k of the relative pressure jump that weights each conducting pair: k > 0 keeps conduction off at the small pressure noise of contacts and shear layers; 0 is Price's unweighted form"),
+        Key::new("hydro.forces", Default::Bool(true), Rule::Any, "the hydrodynamic forces and heating; false leaves gravity alone (a collisionless run: the smoothing pass still gives each particle its density)"),
+        Key::new("gravity.enabled", Default::Bool(false), Rule::Any, "self-gravity by a Barnes-Hut tree with quadrupole moments; 3-D, on a box with no periodic axis"),
+        Key::new("gravity.G", Default::Float(1.0), Rule::above(0.0, false), "the gravitational constant G (self-gravity and the external potential)"),
+        Key::new("gravity.softening", Default::Float(0.0), Rule::above(0.0, true), "the Plummer-equivalent softening length epsilon of the spline-kernel softening (support 2.8 epsilon), the same for every particle; must be > 0 with self-gravity or an external potential"),
+        Key::new("gravity.opening_angle", Default::Float(0.25), Rule::within(0.0, 1.0), "theta of the tree's geometric opening criterion (a node of radius b_max is used whole from distance b_max / theta): alone when gravity.force_accuracy is 0, else for the first force pass (no previous acceleration yet); 0.25 gives a 99th-percentile force error below 1e-3 (docs/gravity.md)"),
+        Key::new("gravity.force_accuracy", Default::Float(5e-4), Rule::above(0.0, true), "alpha of the relative opening criterion (GADGET-2's): a node of mass M and radius b_max is used whole from distance d when G M b_max^3 / d^5 <= alpha |a|, |a| the particle's last acceleration (and d > b_max / 0.7); 0 = the geometric criterion alone"),
+        Key::new("gravity.eta", Default::Float(0.025), Rule::above(0.0, false), "the gravitational step criterion dt <= (2 eta epsilon / |a|)^(1/2), as in GADGET-2 and SWIFT"),
+        Key::new("external.potential", Default::Text("none"), Rule::OneOf(crate::gravity::ExternalKind::NAMES), "a fixed external potential: none, point-mass (phi = -G M / r) or plummer (phi = -G M / (r^2 + a^2)^(1/2))"),
+        Key::new("external.mass", Default::Float(1.0), Rule::above(0.0, false), "the external potential's mass M"),
+        Key::new("external.scale", Default::Float(1.0), Rule::above(0.0, false), "the Plummer scale length a of the external potential"),
+        Key::new("external.x", Default::Float(0.0), Rule::Any, "the external potential's centre, x"),
+        Key::new("external.y", Default::Float(0.0), Rule::Any, "the external potential's centre, y"),
+        Key::new("external.z", Default::Float(0.0), Rule::Any, "the external potential's centre, z"),
         Key::new("time.cfl", Default::Float(0.3), Rule::within(0.0, 1.0), "Courant factor of the time step"),
         Key {
             allow_inf: true,
@@ -87,6 +101,19 @@ impl Settings for Config {
             "viscosity.decay_length" => Value::Float(self.viscosity.decay_length),
             "conduction.alpha" => Value::Float(self.conduction.alpha),
             "conduction.pressure_jump_power" => Value::Float(self.conduction.pressure_jump_power),
+            "hydro.forces" => Value::Bool(self.hydro_forces),
+            "gravity.enabled" => Value::Bool(self.gravity.enabled),
+            "gravity.G" => Value::Float(self.gravity.g),
+            "gravity.softening" => Value::Float(self.gravity.softening),
+            "gravity.opening_angle" => Value::Float(self.gravity.opening_angle),
+            "gravity.force_accuracy" => Value::Float(self.gravity.force_accuracy),
+            "gravity.eta" => Value::Float(self.gravity.eta),
+            "external.potential" => text(self.external.kind.name()),
+            "external.mass" => Value::Float(self.external.mass),
+            "external.scale" => Value::Float(self.external.scale),
+            "external.x" => Value::Float(self.external.centre[0]),
+            "external.y" => Value::Float(self.external.centre[1]),
+            "external.z" => Value::Float(self.external.centre[2]),
             "time.cfl" => Value::Float(self.cfl),
             "time.dt_max" => Value::Float(self.dt_max),
             "time.individual_steps" => Value::Bool(self.individual_steps),
@@ -136,6 +163,22 @@ impl Settings for Config {
             "viscosity.decay_length" => self.viscosity.decay_length = v.as_f64(),
             "conduction.alpha" => self.conduction.alpha = v.as_f64(),
             "conduction.pressure_jump_power" => self.conduction.pressure_jump_power = v.as_f64(),
+            "hydro.forces" => self.hydro_forces = v.as_bool(),
+            "gravity.enabled" => self.gravity.enabled = v.as_bool(),
+            "gravity.G" => self.gravity.g = v.as_f64(),
+            "gravity.softening" => self.gravity.softening = v.as_f64(),
+            "gravity.opening_angle" => self.gravity.opening_angle = v.as_f64(),
+            "gravity.force_accuracy" => self.gravity.force_accuracy = v.as_f64(),
+            "gravity.eta" => self.gravity.eta = v.as_f64(),
+            "external.potential" => {
+                self.external.kind =
+                    ExternalKind::from_name(v.as_text()).expect("checked against the table")
+            }
+            "external.mass" => self.external.mass = v.as_f64(),
+            "external.scale" => self.external.scale = v.as_f64(),
+            "external.x" => self.external.centre[0] = v.as_f64(),
+            "external.y" => self.external.centre[1] = v.as_f64(),
+            "external.z" => self.external.centre[2] = v.as_f64(),
             "time.cfl" => self.cfl = v.as_f64(),
             "time.dt_max" => self.dt_max = v.as_f64(),
             "time.individual_steps" => self.individual_steps = v.as_bool(),
@@ -213,6 +256,11 @@ impl Config {
                 "viscosity.alpha_min ({}) is above viscosity.alpha ({}), the time-dependent viscosity's largest value",
                 v.alpha_min, v.alpha
             )));
+        }
+        if (self.gravity.enabled || self.external.is_on()) && !(self.gravity.softening > 0.0) {
+            return Err(Error::invalid(
+                "gravity.softening must be > 0 with self-gravity or an external potential (it sets the softening and the gravitational step criterion)",
+            ));
         }
         if self.individual_steps && self.fixed_dt.is_some() {
             return Err(Error::invalid(

@@ -1,0 +1,982 @@
+//! Self-gravity and external potentials.
+//!
+//! Self-gravity is a Barnes & Hut (1986) tree: an octree (2^D children a
+//! node) over the owned particles, with each node's mass, centre of mass
+//! and traceless quadrupole about it. The walk is per *group*, the nodes of
+//! at most [`GROUP_SIZE`] particles: one walk builds the group's interaction
+//! list (the nodes it accepts, the leaves it opens), which every particle of
+//! the group then sums in the list's order. Each particle's sum is thus a
+//! fixed sequence of operations, whatever the threads: the same bits on any
+//! thread count.
+//!
+//! **Opening criterion.** A node of centre of mass c, whose particles lie
+//! within b_max of c, is accepted for a whole group when its distance from
+//! the group's bounding box d_min satisfies d_min > b_max / θ (Salmon &
+//! Warren 1994's b_max form of the Barnes–Hut test) and d_min > b_max + H_ε,
+//! so that every pair it stands for is outside the softening, where the
+//! multipole series of 1/r holds. θ is `gravity.opening_angle`.
+//!
+//! **Softening** is the spline-kernel form of Hernquist & Katz (1989), as in
+//! GADGET-2 (Springel 2005, eq. 4): the potential of a cubic-spline mass
+//! distribution of support H_ε = 2.8 ε, Newtonian beyond H_ε, and −G m / ε
+//! at r = 0 (ε is the Plummer-equivalent softening, `gravity.softening`).
+//! The pair potential is symmetric, so the direct sum conserves momentum to
+//! round-off; the tree's accepted multipoles break the symmetry at the level
+//! of the force error (Barnes–Hut, not a fast multipole method).
+//!
+//! **Potential energy.** Each particle's potential φ_i is its self-gravity
+//! potential plus the external one; the total is ½ Σ m_i φ_self,i + Σ m_i
+//! φ_ext,i ([`potential_energy_weight`]).
+
+use rayon::prelude::*;
+
+use crate::geometry::{dot, sub, Vector};
+
+/// Particles per leaf of the tree: leaves of at most this many are summed
+/// directly when a group opens them.
+pub const LEAF_SIZE: usize = 16;
+
+/// Particles per group: the nodes of at most this many (whose parent has
+/// more) share one walk and one interaction list.
+pub const GROUP_SIZE: usize = 32;
+
+/// The deepest node: particles closer than 2^-MAX_DEPTH of the root's size
+/// share a leaf, however many they are.
+const MAX_DEPTH: usize = 48;
+
+/// H_ε / ε: the support of the spline softening per Plummer-equivalent
+/// softening length (the spline's potential at r = 0 is −2.8 G m / H_ε).
+pub const SPLINE_SUPPORT_PER_SOFTENING: f64 = 2.8;
+
+/// The gravity settings (`gravity.*` in the parameter file).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GravitySettings {
+    /// self-gravity between the particles
+    pub enabled: bool,
+    /// the gravitational constant G
+    pub g: f64,
+    /// the Plummer-equivalent softening length ε (fixed, the same for all)
+    pub softening: f64,
+    /// θ of the geometric opening criterion (alone, or where there is no
+    /// previous acceleration for the relative one)
+    pub opening_angle: f64,
+    /// α of the relative opening criterion (0: the geometric one alone)
+    pub force_accuracy: f64,
+    /// η of the step criterion Δt ≤ (2 η ε / |a|)^(1/2)
+    pub eta: f64,
+}
+
+/// An external potential's form.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExternalKind {
+    /// none
+    None,
+    /// a point mass, φ = −G M / r
+    PointMass,
+    /// a Plummer (1911) sphere, φ = −G M / (r² + a²)^(1/2)
+    Plummer,
+}
+
+impl ExternalKind {
+    /// The names `external.potential` accepts, in the enum's order.
+    pub const NAMES: &'static [&'static str] = &["none", "point-mass", "plummer"];
+
+    /// The parameter file's name.
+    pub fn name(&self) -> &'static str {
+        Self::NAMES[*self as usize]
+    }
+
+    /// The form called `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::None, Self::PointMass, Self::Plummer]
+            .into_iter()
+            .find(|k| k.name() == name)
+    }
+}
+
+/// An external potential (`external.*` in the parameter file), fixed in space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExternalPotential {
+    /// its form
+    pub kind: ExternalKind,
+    /// its mass M
+    pub mass: f64,
+    /// the Plummer scale length a
+    pub scale: f64,
+    /// its centre (the first D coordinates are used)
+    pub centre: [f64; 3],
+}
+
+impl ExternalPotential {
+    /// Whether there is one.
+    pub fn is_on(&self) -> bool {
+        self.kind != ExternalKind::None
+    }
+
+    /// (acceleration, potential) at `x`, with the gravitational constant `g`.
+    #[inline]
+    pub fn at<const D: usize>(&self, x: &Vector<D>, g: f64) -> (Vector<D>, f64) {
+        let mut r = [0.0; D];
+        for k in 0..D {
+            r[k] = x[k] - self.centre[k];
+        }
+        let core2 = match self.kind {
+            ExternalKind::None => return ([0.0; D], 0.0),
+            ExternalKind::PointMass => 0.0,
+            ExternalKind::Plummer => self.scale * self.scale,
+        };
+        // φ = -G M (r² + a²)^(-1/2), a = -∇φ = -G M r (r² + a²)^(-3/2)
+        let inv = 1.0 / (dot(&r, &r) + core2).sqrt();
+        let gm = g * self.mass;
+        let mut a = [0.0; D];
+        for k in 0..D {
+            a[k] = -gm * r[k] * inv * inv * inv;
+        }
+        (a, -gm * inv)
+    }
+}
+
+/// The softened pair law per unit G m_j at separation r (r² = `r2`), with
+/// H_ε = `support` and `inv_support` = 1/H_ε: (f, φ) with the acceleration
+/// −f r_vec and the potential φ. Newtonian (f = 1/r³, φ = −1/r) for r ≥ H_ε;
+/// inside, the cubic spline's (Springel 2005, eq. 4, and GADGET-2's force
+/// polynomial, its derivative: dφ/dr = f r).
+#[inline(always)]
+pub fn softened(r2: f64, support: f64, inv_support: f64) -> (f64, f64) {
+    if r2 >= support * support {
+        let inv = 1.0 / r2.sqrt();
+        return (inv * inv * inv, -inv);
+    }
+    let u = r2.sqrt() * inv_support;
+    let h3 = inv_support * inv_support * inv_support;
+    let u2 = u * u;
+    if u < 0.5 {
+        let f = h3 * (32.0 / 3.0 + u2 * (-192.0 / 5.0 + 32.0 * u));
+        let phi =
+            inv_support * (-14.0 / 5.0 + u2 * (16.0 / 3.0 + u2 * (-48.0 / 5.0 + 32.0 / 5.0 * u)));
+        (f, phi)
+    } else {
+        let u3 = u2 * u;
+        let f =
+            h3 * (64.0 / 3.0 - 48.0 * u + 192.0 / 5.0 * u2 - 32.0 / 3.0 * u3 - 1.0 / (15.0 * u3));
+        let phi = inv_support
+            * (1.0 / (15.0 * u) - 16.0 / 5.0
+                + u2 * (32.0 / 3.0 + u * (-16.0 + u * (48.0 / 5.0 - 32.0 / 15.0 * u))));
+        (f, phi)
+    }
+}
+
+/// The weight of φ_i in the potential energy: ½ for the self-gravity part
+/// (each pair is counted from both sides), 1 for the external part. With
+/// φ_i = φ_self,i + φ_ext,i: E_pot = Σ m_i (φ_i + φ_ext,i) / 2.
+pub fn potential_energy_weight(phi: f64, phi_external: f64) -> f64 {
+    0.5 * (phi + phi_external)
+}
+
+/// When a node is used whole for a group instead of being opened. Either
+/// way it must lie outside the softening of every member: d_min > b_max + H_ε.
+#[derive(Clone, Copy, Debug)]
+pub enum Opening<'a, const D: usize> {
+    /// Barnes & Hut's geometric criterion: d_min > b_max / θ
+    Geometric(f64),
+    /// the relative criterion of GADGET-2 (Springel 2005, eq. 18) for the
+    /// quadrupole's error, the octupole term: G M b_max³ / d_min⁵ ≤ α |a|,
+    /// with |a| the acceleration of the last force pass (the group's
+    /// smallest), and d_min > b_max / θ_max still ([`RELATIVE_THETA_MAX`]);
+    /// a group with no previous acceleration uses the geometric test at `theta`
+    Relative {
+        /// α, the tolerated error per accepted node relative to |a|
+        alpha: f64,
+        /// the acceleration of each particle from the last pass (0: none)
+        previous: &'a [Vector<D>],
+        /// the geometric θ where there is no previous acceleration
+        theta: f64,
+    },
+}
+
+/// θ_max of the relative criterion: however small its error estimate, no
+/// node is used whole from closer than b_max / θ_max, where the multipole
+/// series converges slowly (Springel 2005 adds a similar geometric guard).
+pub const RELATIVE_THETA_MAX: f64 = 0.7;
+
+/// One node of the tree.
+#[derive(Clone, Copy, Debug)]
+struct Node<const D: usize> {
+    /// centre of mass
+    com: Vector<D>,
+    /// total mass
+    mass: f64,
+    /// traceless quadrupole Σ m (3 x xᵀ − x² I) about `com`
+    quad: [[f64; D]; D],
+    /// the largest distance of a member from `com`
+    b_max: f64,
+    /// the members' bounding box
+    lo: Vector<D>,
+    hi: Vector<D>,
+    /// the members: tree slots `start..start + count`
+    start: u32,
+    count: u32,
+    /// the node after this one's subtree in depth-first order
+    next: u32,
+    /// whether it has no children
+    leaf: bool,
+}
+
+/// The tree over a set of particles, with its scratch kept between builds.
+#[derive(Default)]
+pub struct Tree<const D: usize> {
+    /// the nodes in depth-first order (the root first)
+    nodes: Vec<Node<D>>,
+    /// the particle of each tree slot
+    order: Vec<u32>,
+    /// the positions and masses in slot order
+    pos: Vec<Vector<D>>,
+    mass: Vec<f64>,
+    /// the group nodes, in depth-first order (their slots tile 0..n in order)
+    groups: Vec<u32>,
+    scratch: Vec<u32>,
+    /// (acceleration, potential) of every slot, from the last walk
+    out: Vec<(Vector<D>, f64)>,
+}
+
+impl<const D: usize> Tree<D> {
+    /// Builds the tree over `positions` with `masses` (the first n of each).
+    pub fn build(&mut self, positions: &[Vector<D>], masses: &[f64]) {
+        let n = masses.len();
+        self.nodes.clear();
+        self.groups.clear();
+        self.order.clear();
+        self.order.extend(0..n as u32);
+        self.scratch.resize(n, 0);
+        if n == 0 {
+            return;
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
+        for x in &positions[..n] {
+            for k in 0..D {
+                lo[k] = lo[k].min(x[k]);
+                hi[k] = hi[k].max(x[k]);
+            }
+        }
+        let mut centre = [0.0; D];
+        let mut half = 0.0f64;
+        for k in 0..D {
+            centre[k] = 0.5 * (lo[k] + hi[k]);
+            half = half.max(0.5 * (hi[k] - lo[k]));
+        }
+        // a little wider, so that no member lies on the upper faces
+        let half = (half * (1.0 + 1e-9)).max(1e-300);
+        self.split(positions, masses, 0, n, centre, half, 0, false);
+        self.pos.clear();
+        self.mass.clear();
+        for &i in &self.order {
+            self.pos.push(positions[i as usize]);
+            self.mass.push(masses[i as usize]);
+        }
+    }
+
+    /// Lays the node of slots `start..start + count` in the cube of `centre`
+    /// and half-edge `half`, and its subtree after it; returns its index.
+    #[allow(clippy::too_many_arguments)]
+    fn split(
+        &mut self,
+        positions: &[Vector<D>],
+        masses: &[f64],
+        start: usize,
+        count: usize,
+        centre: Vector<D>,
+        half: f64,
+        depth: usize,
+        in_group: bool,
+    ) -> usize {
+        let index = self.nodes.len();
+        let is_group = !in_group && count <= GROUP_SIZE;
+        if is_group {
+            self.groups.push(index as u32);
+        }
+        let in_group = in_group || is_group;
+        self.nodes.push(Node {
+            com: [0.0; D],
+            mass: 0.0,
+            quad: [[0.0; D]; D],
+            b_max: 0.0,
+            lo: [0.0; D],
+            hi: [0.0; D],
+            start: start as u32,
+            count: count as u32,
+            next: 0,
+            leaf: true,
+        });
+        if count <= LEAF_SIZE || depth >= MAX_DEPTH {
+            self.leaf_moments(index, positions, masses);
+        } else {
+            // counting sort of the members into the 2^D octants
+            let octant = |x: &Vector<D>| {
+                (0..D).fold(0usize, |o, k| o | (((x[k] >= centre[k]) as usize) << k))
+            };
+            let mut counts = [0usize; 8];
+            for s in start..start + count {
+                counts[octant(&positions[self.order[s] as usize])] += 1;
+            }
+            let mut offsets = [0usize; 8];
+            let mut acc = start;
+            for o in 0..(1 << D) {
+                offsets[o] = acc;
+                acc += counts[o];
+            }
+            let mut fill = offsets;
+            for s in start..start + count {
+                let i = self.order[s];
+                let o = octant(&positions[i as usize]);
+                self.scratch[fill[o]] = i;
+                fill[o] += 1;
+            }
+            self.order[start..start + count].copy_from_slice(&self.scratch[start..start + count]);
+            let mut children = [0usize; 8];
+            let mut n_children = 0;
+            for o in 0..(1 << D) {
+                if counts[o] == 0 {
+                    continue;
+                }
+                let mut c = centre;
+                for k in 0..D {
+                    c[k] += if (o >> k) & 1 == 1 { 0.5 } else { -0.5 } * half;
+                }
+                children[n_children] = self.split(
+                    positions,
+                    masses,
+                    offsets[o],
+                    counts[o],
+                    c,
+                    0.5 * half,
+                    depth + 1,
+                    in_group,
+                );
+                n_children += 1;
+            }
+            self.combine_moments(index, &children[..n_children]);
+        }
+        self.nodes[index].next = self.nodes.len() as u32;
+        index
+    }
+
+    /// A leaf's moments from its members.
+    fn leaf_moments(&mut self, index: usize, positions: &[Vector<D>], masses: &[f64]) {
+        let (start, count) = (
+            self.nodes[index].start as usize,
+            self.nodes[index].count as usize,
+        );
+        let members = &self.order[start..start + count];
+        let (mut mass, mut com) = (0.0, [0.0; D]);
+        let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
+        for &i in members {
+            let (x, m) = (&positions[i as usize], masses[i as usize]);
+            mass += m;
+            for k in 0..D {
+                com[k] += m * x[k];
+                lo[k] = lo[k].min(x[k]);
+                hi[k] = hi[k].max(x[k]);
+            }
+        }
+        for c in com.iter_mut() {
+            *c /= mass;
+        }
+        let mut quad = [[0.0; D]; D];
+        let mut b_max = 0.0f64;
+        for &i in members {
+            let d = sub(&positions[i as usize], &com);
+            add_quadrupole(&mut quad, masses[i as usize], &d);
+            b_max = b_max.max(dot(&d, &d).sqrt());
+        }
+        let node = &mut self.nodes[index];
+        (node.mass, node.com, node.quad, node.b_max, node.lo, node.hi) =
+            (mass, com, quad, b_max, lo, hi);
+    }
+
+    /// An inner node's moments from its children's (the parallel-axis theorem
+    /// for the quadrupole).
+    fn combine_moments(&mut self, index: usize, children: &[usize]) {
+        let (mut mass, mut com) = (0.0, [0.0; D]);
+        let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
+        for &c in children {
+            let ch = &self.nodes[c];
+            mass += ch.mass;
+            for k in 0..D {
+                com[k] += ch.mass * ch.com[k];
+                lo[k] = lo[k].min(ch.lo[k]);
+                hi[k] = hi[k].max(ch.hi[k]);
+            }
+        }
+        for c in com.iter_mut() {
+            *c /= mass;
+        }
+        let mut quad = [[0.0; D]; D];
+        let mut b_max = 0.0f64;
+        for &c in children {
+            let ch = &self.nodes[c];
+            let d = sub(&ch.com, &com);
+            for a in 0..D {
+                for b in 0..D {
+                    quad[a][b] += ch.quad[a][b];
+                }
+            }
+            add_quadrupole(&mut quad, ch.mass, &d);
+            b_max = b_max.max(dot(&d, &d).sqrt() + ch.b_max);
+        }
+        // no member lies further than the box's far corner either
+        let mut corner = 0.0;
+        for k in 0..D {
+            let e = (com[k] - lo[k]).max(hi[k] - com[k]);
+            corner += e * e;
+        }
+        let node = &mut self.nodes[index];
+        (node.mass, node.com, node.quad, node.lo, node.hi) = (mass, com, quad, lo, hi);
+        node.b_max = b_max.min(corner.sqrt());
+        node.leaf = false;
+    }
+
+    /// The accelerations and potentials at every particle whose `wanted`
+    /// is true (all when `wanted` is None), from every particle of the tree,
+    /// with the gravitational constant `g`, softening `softening` (ε) and
+    /// opening angle `theta`. Calls `put(i, acceleration, potential)` for
+    /// each, in slot order.
+    pub fn walk(
+        &mut self,
+        g: f64,
+        softening: f64,
+        opening: Opening<'_, D>,
+        wanted: Option<&[bool]>,
+    ) {
+        let n = self.order.len();
+        let mut results = std::mem::take(&mut self.out);
+        results.resize(n, ([0.0; D], 0.0));
+        // one output slice per group (the groups tile the slots in order)
+        let mut slices = Vec::with_capacity(self.groups.len());
+        let mut rest = &mut results[..];
+        for &gr in &self.groups {
+            let (mine, tail) = rest.split_at_mut(self.nodes[gr as usize].count as usize);
+            slices.push(mine);
+            rest = tail;
+        }
+        let tree = &*self;
+        let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
+        slices
+            .into_par_iter()
+            .zip(tree.groups.par_iter())
+            .for_each_init(Interactions::default, |list, (out, &gr)| {
+                let group = &tree.nodes[gr as usize];
+                let start = group.start as usize;
+                let active = |s: usize| wanted.is_none_or(|w| w[tree.order[s] as usize]);
+                if !(start..start + out.len()).any(active) {
+                    return;
+                }
+                tree.interaction_list(group, g, support, opening, list);
+                for (k, o) in out.iter_mut().enumerate() {
+                    if active(start + k) {
+                        let (mut a, phi) = tree.sum_at(start + k, support, list);
+                        for c in a.iter_mut() {
+                            *c *= g;
+                        }
+                        *o = (a, g * phi);
+                    }
+                }
+            });
+        self.out = results;
+    }
+
+    /// Calls `put(i, acceleration, potential)` for each particle the last
+    /// [`Self::walk`] computed (with the same `wanted`), in slot order.
+    pub fn for_each_result(
+        &self,
+        wanted: Option<&[bool]>,
+        mut put: impl FnMut(usize, &Vector<D>, f64),
+    ) {
+        for (s, &i) in self.order.iter().enumerate() {
+            let i = i as usize;
+            if wanted.is_none_or(|w| w[i]) {
+                put(i, &self.out[s].0, self.out[s].1);
+            }
+        }
+    }
+
+    /// A group's interaction list: the nodes it accepts, copied into `list`'s
+    /// columns, and the leaves it opens, as runs of slots (neighbouring
+    /// leaves merged), in the walk's order.
+    fn interaction_list(
+        &self,
+        group: &Node<D>,
+        g: f64,
+        support: f64,
+        opening: Opening<'_, D>,
+        list: &mut Interactions,
+    ) {
+        list.clear(D);
+        // (1/θ², α |a| / G): the geometric bound, and the relative one (0: none)
+        let (inv_theta2, tolerance) = match opening {
+            Opening::Geometric(theta) => (1.0 / (theta * theta), 0.0),
+            Opening::Relative {
+                alpha,
+                previous,
+                theta,
+            } => {
+                let members =
+                    &self.order[group.start as usize..(group.start + group.count) as usize];
+                let a_min = members.iter().fold(f64::INFINITY, |a, &i| {
+                    let p = &previous[i as usize];
+                    a.min(dot(p, p))
+                });
+                let a_min = a_min.sqrt();
+                if a_min > 0.0 && a_min.is_finite() {
+                    (
+                        1.0 / (RELATIVE_THETA_MAX * RELATIVE_THETA_MAX),
+                        alpha * a_min / g,
+                    )
+                } else {
+                    (1.0 / (theta * theta), 0.0)
+                }
+            }
+        };
+        let mut i = 0;
+        while i < self.nodes.len() {
+            let node = &self.nodes[i];
+            // the distance from the node's centre of mass to the group's box
+            let mut d2 = 0.0;
+            for k in 0..D {
+                let e = (group.lo[k] - node.com[k])
+                    .max(node.com[k] - group.hi[k])
+                    .max(0.0);
+                d2 += e * e;
+            }
+            let outside = node.b_max + support;
+            let b2 = node.b_max * node.b_max;
+            let mut accept = d2 > b2 * inv_theta2 && d2 > outside * outside;
+            if tolerance > 0.0 {
+                accept &= node.mass * b2 * node.b_max <= tolerance * d2 * d2 * d2.sqrt();
+            }
+            if accept {
+                list.accept(node);
+                i = node.next as usize;
+            } else if node.leaf {
+                list.open(node.start, node.count);
+                i = node.next as usize;
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    /// (acceleration, potential) per unit G at slot s from a group's list.
+    #[inline]
+    fn sum_at(&self, s: usize, support: f64, list: &Interactions) -> (Vector<D>, f64) {
+        let x = self.pos[s];
+        let mut acc = [0.0; D];
+        let mut phi = 0.0;
+        // the accepted nodes: φ = -M/r - ½ rᵀQr / r⁵, a = -∇φ
+        let com = &list.columns[..D];
+        let mass = &list.columns[D];
+        let quad = &list.columns[D + 1..];
+        for c in 0..mass.len() {
+            let mut r = [0.0; D];
+            for k in 0..D {
+                r[k] = x[k] - com[k][c];
+            }
+            let r2 = dot(&r, &r);
+            let inv_r2 = 1.0 / r2;
+            let inv_r = inv_r2.sqrt();
+            let inv_r3 = inv_r * inv_r2;
+            let inv_r5 = inv_r3 * inv_r2;
+            let mut qr = [0.0; D];
+            for a in 0..D {
+                for b in 0..D {
+                    qr[a] += quad[symmetric_index::<D>(a, b)][c] * r[b];
+                }
+            }
+            let rqr = dot(&r, &qr);
+            phi -= mass[c] * inv_r + 0.5 * rqr * inv_r5;
+            let radial = mass[c] * inv_r3 + 2.5 * rqr * inv_r5 * inv_r2;
+            for k in 0..D {
+                acc[k] += qr[k] * inv_r5 - radial * r[k];
+            }
+        }
+        // the opened leaves: Newtonian beyond the softening (branch-free, so
+        // that it vectorises), then the few pairs inside it
+        let h2 = support * support;
+        let inv_support = 1.0 / support;
+        for &(start, end) in &list.runs {
+            let (start, end) = (start as usize, end as usize);
+            let mut near = false;
+            for t in start..end {
+                let mut r = [0.0; D];
+                for k in 0..D {
+                    r[k] = x[k] - self.pos[t][k];
+                }
+                let r2 = dot(&r, &r);
+                let far = r2 >= h2;
+                near |= !far;
+                let inv = 1.0 / (if far { r2 } else { 1.0 }).sqrt();
+                let m = if far { self.mass[t] } else { 0.0 };
+                phi -= m * inv;
+                let f = m * inv * inv * inv;
+                for k in 0..D {
+                    acc[k] -= f * r[k];
+                }
+            }
+            if near {
+                for t in start..end {
+                    let r = sub(&x, &self.pos[t]);
+                    let r2 = dot(&r, &r);
+                    if r2 >= h2 || t == s {
+                        continue;
+                    }
+                    let (f, p) = softened(r2, support, inv_support);
+                    phi += self.mass[t] * p;
+                    for k in 0..D {
+                        acc[k] -= self.mass[t] * f * r[k];
+                    }
+                }
+            }
+        }
+        (acc, phi)
+    }
+}
+
+/// The index of the quadrupole's (a, b) component among the D(D+1)/2 it stores.
+#[inline(always)]
+const fn symmetric_index<const D: usize>(a: usize, b: usize) -> usize {
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    // rows of the upper triangle: row lo starts after D + (D-1) + ... entries
+    lo * D - lo * (lo + 1) / 2 + hi
+}
+
+/// One group's interaction list, kept per thread between groups.
+#[derive(Default)]
+struct Interactions {
+    /// the accepted nodes by column: D coordinates of the centre of mass,
+    /// the mass, then the D(D+1)/2 quadrupole components
+    columns: Vec<Vec<f64>>,
+    /// the opened leaves as runs of slots `start..end`
+    runs: Vec<(u32, u32)>,
+}
+
+impl Interactions {
+    fn clear(&mut self, dim: usize) {
+        self.columns
+            .resize_with(dim + 1 + dim * (dim + 1) / 2, Vec::new);
+        for c in &mut self.columns {
+            c.clear();
+        }
+        self.runs.clear();
+    }
+
+    fn accept<const D: usize>(&mut self, node: &Node<D>) {
+        for k in 0..D {
+            self.columns[k].push(node.com[k]);
+        }
+        self.columns[D].push(node.mass);
+        for a in 0..D {
+            for b in a..D {
+                self.columns[D + 1 + symmetric_index::<D>(a, b)].push(node.quad[a][b]);
+            }
+        }
+    }
+
+    fn open(&mut self, start: u32, count: u32) {
+        match self.runs.last_mut() {
+            Some(last) if last.1 == start => last.1 += count,
+            _ => self.runs.push((start, start + count)),
+        }
+    }
+}
+
+/// Adds m (3 d dᵀ − d² I) to `quad`.
+#[inline]
+fn add_quadrupole<const D: usize>(quad: &mut [[f64; D]; D], m: f64, d: &Vector<D>) {
+    let d2 = dot(d, d);
+    for a in 0..D {
+        for b in 0..D {
+            quad[a][b] += m * 3.0 * d[a] * d[b];
+        }
+        quad[a][a] -= m * d2;
+    }
+}
+
+/// The softened accelerations and potentials by direct summation over every
+/// pair (O(N²); the reference the tree is measured against), in parallel.
+pub fn direct_sum<const D: usize>(
+    positions: &[Vector<D>],
+    masses: &[f64],
+    g: f64,
+    softening: f64,
+) -> Vec<(Vector<D>, f64)> {
+    let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
+    let inv_support = 1.0 / support;
+    positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let (mut acc, mut phi) = ([0.0; D], 0.0);
+            for (j, y) in positions.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let r = sub(x, y);
+                let (f, p) = softened(dot(&r, &r), support, inv_support);
+                phi += masses[j] * p;
+                for k in 0..D {
+                    acc[k] -= masses[j] * f * r[k];
+                }
+            }
+            for a in acc.iter_mut() {
+                *a *= g;
+            }
+            (acc, g * phi)
+        })
+        .collect()
+}
+
+/// The field of `positions` with `masses` by the tree at opening angle
+/// `theta` (0: by [`direct_sum`]), or with `relative` = (α, previous
+/// accelerations) by the relative criterion; on `threads` threads (0: all
+/// cores): (acceleration, potential) per particle, and the seconds it took.
+pub fn field<const D: usize>(
+    positions: &[Vector<D>],
+    masses: &[f64],
+    g: f64,
+    softening: f64,
+    theta: f64,
+    relative: Option<(f64, &[Vector<D>])>,
+    threads: usize,
+) -> crate::Result<(Vec<(Vector<D>, f64)>, f64)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| crate::Error::invalid(format!("cannot start {threads} threads: {e}")))?;
+    Ok(pool.install(|| {
+        let clock = std::time::Instant::now();
+        let out = if theta == 0.0 {
+            direct_sum(positions, masses, g, softening)
+        } else {
+            let mut out = vec![([0.0; D], 0.0); positions.len()];
+            let mut tree = Tree::default();
+            tree.build(positions, masses);
+            let opening = match relative {
+                Some((alpha, previous)) => Opening::Relative {
+                    alpha,
+                    previous,
+                    theta,
+                },
+                None => Opening::Geometric(theta),
+            };
+            tree.walk(g, softening, opening, None);
+            tree.for_each_result(None, |i, a, p| out[i] = (*a, p));
+            out
+        };
+        (out, clock.elapsed().as_secs_f64())
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// n points of a Plummer sphere (scale 1, mass 1), by inverting its mass profile.
+    fn plummer(n: usize, seed: u64) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let mut rnd = crate::test_uniforms(seed);
+        let pos = (0..n)
+            .map(|_| {
+                let f = 0.999 * rnd() + 1e-6;
+                let r = (f.powf(-2.0 / 3.0) - 1.0).powf(-0.5);
+                let z = 2.0 * rnd() - 1.0;
+                let ph = 2.0 * std::f64::consts::PI * rnd();
+                let s = (1.0 - z * z).sqrt();
+                [r * s * ph.cos(), r * s * ph.sin(), r * z]
+            })
+            .collect();
+        (pos, vec![1.0 / n as f64; n])
+    }
+
+    #[test]
+    fn the_softened_law_is_continuous_and_its_force_is_the_potentials_derivative() {
+        let (h, ih) = (0.7, 1.0 / 0.7);
+        for u in [1e-3, 0.1, 0.3, 0.49, 0.5, 0.51, 0.8, 0.999, 1.0, 1.5] {
+            let r = u * h;
+            let (f, _) = softened(r * r, h, ih);
+            // dφ/dr = f r, by a central difference
+            let e = 1e-6;
+            let (_, pp) = softened((r + e) * (r + e), h, ih);
+            let (_, pm) = softened((r - e) * (r - e), h, ih);
+            let dphi = (pp - pm) / (2.0 * e);
+            assert!(
+                (dphi - f * r).abs() < 1e-6 * (f * r).abs().max(1.0),
+                "u {u}: {dphi} vs {}",
+                f * r
+            );
+        }
+        // Newtonian outside the support, -1/ε at the centre (ε = H / 2.8)
+        let (f, p) = softened(4.0 * h * h, h, ih);
+        assert!((f - 1.0 / (8.0 * h * h * h)).abs() < 1e-15 && (p + 0.5 / h).abs() < 1e-15);
+        let (_, p0) = softened(0.0, h, ih);
+        assert!((p0 + SPLINE_SUPPORT_PER_SOFTENING / h).abs() < 1e-14);
+        for u in [0.5, 1.0] {
+            let below = softened((u * h * (1.0 - 1e-12)).powi(2), h, ih);
+            let above = softened((u * h * (1.0 + 1e-12)).powi(2), h, ih);
+            assert!((below.0 - above.0).abs() < 1e-9 * below.0 && (below.1 - above.1).abs() < 1e-9);
+        }
+    }
+
+    /// An opening criterion of the tests: geometric (θ), or relative (α, θ)
+    /// against the exact field.
+    #[derive(Clone, Copy)]
+    enum Criterion {
+        Geometric(f64),
+        Relative(f64, f64),
+    }
+
+    /// Relative force errors |a_tree - a_direct| / |a_direct| over n Plummer
+    /// particles, with the tree walked by `criterion`; and both fields.
+    #[allow(clippy::type_complexity)]
+    fn force_errors(
+        n: usize,
+        criterion: Criterion,
+    ) -> (Vec<f64>, Vec<(Vector<3>, f64)>, Vec<(Vector<3>, f64)>) {
+        let (pos, mass) = plummer(n, 7);
+        let eps = 0.01;
+        let exact = direct_sum(&pos, &mass, 1.0, eps);
+        let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
+        let mut tree = Tree::default();
+        tree.build(&pos, &mass);
+        let opening = match criterion {
+            Criterion::Geometric(theta) => Opening::Geometric(theta),
+            Criterion::Relative(alpha, theta) => Opening::Relative {
+                alpha,
+                previous: &previous,
+                theta,
+            },
+        };
+        tree.walk(1.0, eps, opening, None);
+        let mut got = vec![([0.0; 3], 0.0); n];
+        tree.for_each_result(None, |i, a, p| got[i] = (*a, p));
+        let err = (0..n)
+            .map(|i| {
+                let d = sub(&got[i].0, &exact[i].0);
+                (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
+            })
+            .collect();
+        (err, got, exact)
+    }
+
+    fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q) as usize]
+    }
+
+    #[test]
+    fn the_tree_matches_direct_summation_at_the_default_accuracy() {
+        // the target: the 99th percentile of the relative force error
+        // below 1e-3, at the defaults: the geometric criterion of the first
+        // pass, and the relative one after it (here against the exact field)
+        let defaults = crate::sim::Config::default().gravity;
+        let mut p99s = vec![];
+        for (name, criterion) in [
+            ("geometric", Criterion::Geometric(defaults.opening_angle)),
+            (
+                "relative",
+                Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
+            ),
+        ] {
+            let (err, got, exact) = force_errors(4000, criterion);
+            let p99 = percentile(err, 0.99);
+            assert!(p99 < 1e-3, "{name}: 99th percentile {p99:e}");
+            let perr = (0..got.len())
+                .map(|i| ((got[i].1 - exact[i].1) / exact[i].1).abs())
+                .fold(0.0, f64::max);
+            assert!(perr < 1e-3, "{name}: largest potential error {perr:e}");
+            p99s.push(p99);
+        }
+        // a wider angle or a looser tolerance is less accurate; θ → 0 opens
+        // everything: the direct sum
+        let (wide, _, _) = force_errors(4000, Criterion::Geometric(0.9));
+        assert!(percentile(wide, 0.99) > 3.0 * p99s[0]);
+        let (loose, _, _) = force_errors(4000, Criterion::Relative(1e-2, 0.3));
+        assert!(percentile(loose, 0.99) > 3.0 * p99s[1]);
+        let (tight, _, _) = force_errors(4000, Criterion::Geometric(1e-3));
+        assert!(percentile(tight, 1.0) < 1e-12);
+    }
+
+    #[test]
+    fn the_walk_gives_the_same_bits_on_any_thread_count_and_for_any_subset() {
+        let (pos, mass) = plummer(3000, 11);
+        let run = |threads: usize, wanted: Option<&[bool]>| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut out = vec![([0.0; 3], 0.0); pos.len()];
+            pool.install(|| {
+                let mut tree = Tree::default();
+                tree.build(&pos, &mass);
+                tree.walk(2.0, 0.02, Opening::Geometric(0.6), wanted);
+                tree.for_each_result(wanted, |i, a, p| out[i] = (*a, p));
+            });
+            out
+        };
+        let one = run(1, None);
+        assert_eq!(one, run(2, None));
+        let wanted: Vec<bool> = (0..pos.len()).map(|i| i % 7 == 3).collect();
+        let some = run(2, Some(&wanted));
+        for i in 0..pos.len() {
+            if wanted[i] {
+                assert_eq!(some[i], one[i]);
+            } else {
+                assert_eq!(some[i], ([0.0; 3], 0.0));
+            }
+        }
+    }
+
+    #[test]
+    fn the_direct_sum_conserves_momentum_and_the_tree_to_its_force_error() {
+        let (pos, mass) = plummer(2000, 3);
+        let exact = direct_sum(&pos, &mass, 1.0, 0.05);
+        let (mut p, mut scale) = ([0.0; 3], 0.0);
+        for i in 0..pos.len() {
+            for k in 0..3 {
+                p[k] += mass[i] * exact[i].0[k];
+            }
+            scale += mass[i] * dot(&exact[i].0, &exact[i].0).sqrt();
+        }
+        assert!(dot(&p, &p).sqrt() < 1e-14 * scale, "{p:?} against {scale}");
+        let mut tree = Tree::default();
+        tree.build(&pos, &mass);
+        let mut pt = [0.0; 3];
+        tree.walk(1.0, 0.05, Opening::Geometric(0.5), None);
+        tree.for_each_result(None, |i, a, _| {
+            for k in 0..3 {
+                pt[k] += mass[i] * a[k];
+            }
+        });
+        let net = dot(&pt, &pt).sqrt() / scale;
+        assert!(net > 1e-12 && net < 1e-3, "net force / Σ m|a| = {net:e}");
+    }
+
+    #[test]
+    fn the_external_potentials_are_the_point_mass_and_plummer_forms() {
+        let pm = ExternalPotential {
+            kind: ExternalKind::PointMass,
+            mass: 2.0,
+            scale: 0.0,
+            centre: [1.0, 0.0, 0.0],
+        };
+        let (a, p) = pm.at(&[1.0, 2.0, 0.0], 3.0);
+        assert!((p + 3.0).abs() < 1e-15 && (a[1] + 1.5).abs() < 1e-15 && a[0] == 0.0);
+        let pl = ExternalPotential {
+            kind: ExternalKind::Plummer,
+            scale: 1.5,
+            ..pm
+        };
+        let (a, p) = pl.at(&[1.0, 2.0], 1.0);
+        assert!((p + 2.0 / 2.5).abs() < 1e-15 && (a[1] + 2.0 * 2.0 / 2.5f64.powi(3)).abs() < 1e-15);
+        for k in ExternalKind::NAMES {
+            assert_eq!(ExternalKind::from_name(k).unwrap().name(), *k);
+        }
+    }
+}

@@ -1,0 +1,171 @@
+"""Self-gravity and external potentials: the spheres' initial conditions against their profiles, the
+conservation laws of self-gravitating runs, equilibria that must hold, bit-for-bit reproducibility
+and restarts, and the refusals where gravity cannot run. The tree's force errors against direct
+summation are tested in the engine (crates/vesph-core/src/gravity.rs)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vesph import problems as P
+from vesph.errors import InputError
+from vesph.problems import selfgravity as sg
+from vesph.simulation import Simulation
+
+pytest.importorskip("vesph._engine")
+
+
+def angular_momentum(p) -> np.ndarray:
+    return (p.masses[:, None] * np.cross(p.positions, p.velocities)).sum(axis=0)
+
+
+# ---- initial conditions ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name,radius_of", [
+    ("evrard", np.sqrt),                                            # M(<r) = r^2
+    ("polytrope", sg.polytrope_radius),
+    ("plummer", lambda f: sg.plummer_radius(sg.PLUMMER_MASS_FRACTION * np.asarray(f))),
+])
+def test_the_spheres_follow_their_mass_profiles(name, radius_of):
+    p = P.make(name, 3, 24, P.DEFAULTS[name].get("hydro.gamma", 5 / 3))
+    n = len(p.masses)
+    assert 0.9 * math.pi / 6 * 24**3 < n < 1.1 * math.pi / 6 * 24**3
+    assert not p.periodic.any() and p.masses.sum() == pytest.approx(1.0, rel=1e-12)
+    arrays = {"positions": p.positions, "masses": p.masses, "velocities": p.velocities}
+    got = sg.lagrangian_radii(arrays, (0.1, 0.5, 0.9))
+    # the mass inside each Lagrangian radius is the profile's, to the discreteness of N particles
+    np.testing.assert_allclose(got, radius_of(np.array([0.1, 0.5, 0.9])), rtol=5.0 / n ** (1 / 3) / 10)
+
+
+def test_the_polytrope_is_the_lane_emden_n1_solution():
+    r = np.linspace(1e-4, 1.0 - 1e-4, 2001)
+    rho = sg.polytrope_density(r)
+    # hydrostatic equilibrium dP/dr = -G M(<r) rho / r^2 with P = K rho^2
+    dpdr = np.gradient(sg.POLYTROPE_K * rho**2, r)
+    np.testing.assert_allclose(dpdr[5:-5], (-sg.polytrope_mass_fraction(r) * rho / r**2)[5:-5], rtol=1e-4,
+                               atol=1e-6)
+    assert sg.polytrope_mass_fraction(1.0) == pytest.approx(1.0, rel=1e-15)
+    for gamma in (2.0, 5 / 3):
+        # the same pressure P = K rho^2 whatever gamma: u = P / ((gamma - 1) rho)
+        p = P.make("polytrope", 3, 16, gamma)
+        r = np.sqrt((p.positions**2).sum(axis=1))
+        rho = sg.polytrope_density(r)
+        np.testing.assert_allclose((gamma - 1) * rho * p.internal_energies, sg.POLYTROPE_K * rho**2, rtol=1e-12)
+        np.testing.assert_allclose(p.reference(p.positions, 0.0)["u"], p.internal_energies, rtol=1e-12)
+
+
+def test_the_plummer_velocities_are_in_virial_equilibrium():
+    p = P.make("plummer", 3, 30, 5 / 3)
+    # 2K = |W| = 3 pi / 32 for the whole sphere (a = G = M = 1); the particles hold 99% of its mass
+    kinetic = 0.5 * (p.masses * (p.velocities**2).sum(axis=1)).sum()
+    assert 2 * kinetic == pytest.approx(3 * math.pi / 32, rel=0.05)
+    assert np.abs((p.masses[:, None] * p.velocities).sum(axis=0)).max() < 1e-15
+
+
+# ---- conservation ------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("scheme", ["ssph", "disph"])
+def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme):
+    sim = Simulation.from_problem("evrard", resolution=12, **{"scheme.name": scheme, "time.end": 0.5,
+                                                              "run.threads": 1})
+    e0 = sim.totals["energy"]
+    assert sim.totals["potential"] < -0.6  # W = -2/3 G M^2 / R for rho ~ 1/r, less the softening's share
+    sim.run()
+    t = sim.totals
+    p = sim.particles
+    # the collapse has started: half the thermal energy again, from the potential
+    assert t["internal"] > 1.3 * sg.EVRARD_U
+    # energy to O(dt^2) (the potential energy included); momenta to the tree's force error (Barnes-Hut
+    # does not pair its forces), well below the scale of the momenta the collapse carries
+    assert abs(t["energy"] - e0) < 2e-3 * abs(e0)
+    scale = (p.masses * np.sqrt((p.velocities**2).sum(axis=1))).sum()
+    assert np.abs(t["momentum"]).max() < 2e-3 * scale
+    r_cross_v = (p.masses * np.sqrt((np.cross(p.positions, p.velocities) ** 2).sum(axis=1))).sum()
+    assert np.abs(angular_momentum(p)).max() < 2e-3 * r_cross_v
+
+
+def test_a_circular_orbit_in_a_point_mass_potential_stays_circular():
+    # a cold ring of particles in the plane z = 0 around a point mass M = 2 at (0.5, 0, 0), hydro off,
+    # each on its circular orbit v = (G M / r)^(1/2): after one period every radius is kept
+    n, r0, gm = 64, 1.0, 2.0
+    phi = 2 * np.pi * (np.arange(n) + 0.5) / n
+    centre = np.array([0.5, 0.0, 0.0])
+    x = centre + r0 * np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1)
+    v = math.sqrt(gm / r0) * np.stack([-np.sin(phi), np.cos(phi), np.zeros(n)], axis=1)
+    sim = Simulation(x, v, np.full(n, 1e-6), np.full(n, 1e-12), box=([-3.0] * 3, [3.0] * 3), periodic=False,
+                     **{"hydro.forces": False, "external.potential": "point-mass", "external.mass": gm,
+                        "external.x": 0.5, "gravity.softening": 0.01, "run.threads": 1})
+    e0 = sim.totals["energy"]
+    period = 2 * math.pi * math.sqrt(r0**3 / gm)
+    sim.run(until=period)
+    p = sim.particles
+    radii = np.sqrt(((p.positions - centre) ** 2).sum(axis=1))
+    # leapfrog keeps circular orbits circular to O((omega dt)^2): dt <= (2 eta eps / |a|)^(1/2) gives
+    # omega dt = 0.032 at the defaults
+    assert np.abs(radii / r0 - 1).max() < 2e-3
+    assert abs(sim.totals["energy"] / e0 - 1) < 1e-4
+    assert sim.totals["potential"] == pytest.approx(-gm * n * 1e-6 / r0, rel=1e-3)
+
+
+# ---- equilibria --------------------------------------------------------------------------------------
+
+def test_the_plummer_sphere_stays_in_equilibrium_without_hydro():
+    sim = Simulation.from_problem("plummer", resolution=16, **{"time.end": 2.0, "run.threads": 1})
+    first = P.metrics("plummer", sim.particles, 0.0, sim.problem)
+    sim.run()
+    m = P.metrics("plummer", sim.particles, sim.time, sim.problem)
+    n = len(sim)
+    # the half-mass radius moves by its sampling noise only (about N^-1/2 relative), and the sphere
+    # stays virialised (2K/|W| = 1; the truncation at 99% of the mass shifts it by a few per cent)
+    assert abs(m["lagrangian_r50_error"] - first["lagrangian_r50_error"]) < 3 / math.sqrt(n)
+    assert abs(m["virial_ratio"] - 1.0) < 0.1 and abs(first["virial_ratio"] - 1.0) < 0.1
+    assert np.all(sim.particles.heating == 0)
+
+
+# ---- reproducibility and restarts ----------------------------------------------------------------------
+
+def test_a_self_gravitating_run_gives_the_same_bits_on_one_and_two_threads():
+    def run(threads):
+        sim = Simulation.from_problem("evrard", resolution=10, **{"time.end": 0.2, "run.threads": threads})
+        sim.run()
+        return sim.particles
+
+    a, b = run(1), run(2)
+    for key in ("positions", "velocities", "internal_energies", "potentials"):
+        assert np.array_equal(a[key], b[key]), key
+
+
+def test_a_resumed_self_gravitating_run_writes_the_same_snapshots(tmp_path):
+    # the relative opening criterion reads each particle's last acceleration: a checkpoint carries it
+    from test_restart import snapshot_contents, vesph
+
+    args = ["run", "evrard", "--set", "problem.resolution=10", "--set", "time.end=0.3", "--set",
+            "output.snapshots=8", "--set", "output.plot=false", "--checkpoint-every", "10", "--quiet"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert vesph(*args, "--out", str(whole)).returncode == 0
+    r = vesph(*args, "--out", str(cut), "--set", "time.max_steps=25")
+    assert r.returncode == 0, r.stderr
+    r = vesph(*args, "--out", str(cut), "--resume", str(cut), "--set", "time.max_steps=10000000")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in whole.glob("snapshot_*.hdf5"))
+    assert len(names) == 9 and names == sorted(p.name for p in cut.glob("snapshot_*.hdf5"))
+    for name in names:
+        x, y = snapshot_contents(whole / name), snapshot_contents(cut / name)
+        data = [k for k in x if k.startswith("PartType0/") and "@" not in k]
+        assert "PartType0/Potentials" in data
+        for k in data + ["Header@Time"]:
+            assert np.array_equal(x[k], y[k]), (name, k)
+
+
+# ---- refusals ------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name,dim,settings,message", [
+    ("sedov", 3, {"gravity.enabled": True, "gravity.softening": 0.01}, "axis 0 is periodic"),
+    ("sedov", 2, {"gravity.enabled": True, "gravity.softening": 0.01}, "3-D only"),
+    ("evrard", 3, {"gravity.softening": 0.0}, "gravity.softening must be > 0"),
+    ("sedov", 3, {"external.potential": "plummer"}, "gravity.softening must be > 0"),
+])
+def test_gravity_is_refused_where_it_cannot_run(name, dim, settings, message):
+    with pytest.raises(InputError, match=message):
+        Simulation.from_problem(name, dim=dim, resolution=8 if name == "sedov" else 10, **settings)
