@@ -65,10 +65,11 @@ def test_the_plummer_velocities_are_in_virial_equilibrium():
 
 # ---- conservation ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("scheme", ["ssph", "disph"])
-def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme):
+@pytest.mark.parametrize("scheme,individual", [("ssph", False), ("disph", False), ("disph", True)])
+def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme, individual):
+    # with individual steps the tree is walked for the active groups only, from every particle's drifted position
     sim = Simulation.from_problem("evrard", resolution=12, **{"scheme.name": scheme, "time.end": 0.5,
-                                                              "run.threads": 1})
+                                                              "run.threads": 1, "time.individual_steps": individual})
     e0 = sim.totals["energy"]
     assert sim.totals["potential"] < -0.6  # W = -2/3 G M^2 / R for rho ~ 1/r, less the softening's share
     sim.run()
@@ -169,3 +170,38 @@ def test_a_resumed_self_gravitating_run_writes_the_same_snapshots(tmp_path):
 def test_gravity_is_refused_where_it_cannot_run(name, dim, settings, message):
     with pytest.raises(InputError, match=message):
         Simulation.from_problem(name, dim=dim, resolution=8 if name == "sedov" else 10, **settings)
+
+
+# ---- the Evrard reference ------------------------------------------------------------------------------
+
+def test_the_evrard_reference_conserves_energy_and_converges():
+    from vesph.exact.evrard import l1_difference, reference
+
+    runs = {n: reference([0.8], n) for n in (100, 200, 400)}
+    for n, (_, h) in runs.items():
+        e = h["kinetic"] + h["thermal"] + h["potential"]
+        # the step's force does exactly the work of P dV and of the potential: energy to round-off
+        assert np.abs(e - e[0]).max() < 1e-6 * abs(e[0]), n
+        # W = -2/3 G M^2 / R for rho ~ 1/r, and U = 0.05 M at the start
+        assert e[0] == pytest.approx(0.05 - 2 / 3, rel=3 / n)
+    fine = runs[400][0][0]
+    coarse, mid = (l1_difference(fine, runs[n][0][0], "rho") for n in (100, 200))
+    assert mid < 0.7 * coarse
+    # by t = 0.8 the collapse has turned a third of the potential energy into motion and heat
+    _, h = runs[400]
+    assert h["kinetic"][-1] > 0.35 and h["thermal"][-1] > 0.4
+
+
+def test_the_evrard_metrics_vanish_on_the_reference_itself():
+    prof, hist = sg.evrard_reference(0.8, 200)
+    n = len(prof.r)
+    arrays = {"positions": np.stack([prof.r, np.zeros(n), np.zeros(n)], axis=1), "masses": np.full(n, 1.0 / n),
+              "velocities": np.stack([prof.v, np.zeros(n), np.zeros(n)], axis=1), "densities": prof.rho,
+              "internal_energies": prof.u}
+    # the metrics centre on the centre of mass: put the mirror image of every shell on the other side
+    arrays = {k: np.concatenate([a, -a if k in ("positions", "velocities") else a]) / (2 if k == "masses" else 1)
+              for k, a in arrays.items()}
+    m = sg.evrard_metrics(arrays, 0.8, None, shells=200)
+    for q in ("rho", "v", "u"):
+        assert m[f"l1_{q}"] < 1e-12, q
+    assert abs(m["thermal_energy_error"]) < 1e-3 and m["angular_momentum"] < 1e-12

@@ -72,10 +72,14 @@ def test_the_issue_13_cases_hold_every_scheme_to_the_same_physical_thresholds():
     assert case("noh-2d").quick == (50,)
     assert all(case(f"riemann-1d-test{t}").options == {"test": t} for t in range(1, 6))
     # the other cases keep pa's evolved Z (for time) and label their measured thresholds; a case
-    # with settings of its own (gresho-2d-wendland-c6, for issue 14 item 5) runs the schemes it names
+    # with settings of its own (gresho-2d-wendland-c6, for issue 14 item 5), or one without hydro
+    # (plummer: gravity alone, the same for every scheme), runs the schemes it names
+    from vesph import problems
+
     for c in SUITE:
         if c.key not in ISSUE_13:
-            assert c.pa_evolve and (V.case_schemes(c) == V.DEFAULT_SCHEMES or c.extra), c.key
+            gravity_only = problems.DEFAULTS[c.problem].get("hydro.forces") is False
+            assert c.pa_evolve and (V.case_schemes(c) == V.DEFAULT_SCHEMES or c.extra or gravity_only), c.key
         for th in c.thresholds:
             assert "expected to pass" not in th.source
             if "measured" in th.source:

@@ -103,6 +103,9 @@ def _pa_iterations() -> Threshold:
                      "mode, a median of at most 10 iterations per step", "all")
 
 
+#: the source of the self-gravitating runs' energy threshold
+SELF_GRAVITY_ENERGY = "issue 17 item 2: total energy (kinetic, thermal, potential) to 0.5%"
+
 #: Toro (2009) table 4.3 / section 6.4 star states, from the exact solver
 TORO = "Toro (2009), exact Riemann solution (star states, ch. 4)"
 #: the columns of the Riemann cases' tables (record.json holds every metric)
@@ -220,6 +223,37 @@ SUITE = [
                      Threshold("abs_post_shock_pressure_error", "<", 0.1, EVERY, "Noh (1987): P = 16/3 behind the "
                                "shock; issue 13 item 4", "all"),
                      _pa_iterations()]),
+    Case("plummer", 3, (16,), (27,), figure="radial", schemes=("disph",),
+         setup="A Plummer sphere (a = G = M = 1, 99% of its mass), gravity only (hydro.forces: false), velocities "
+         "from its distribution function, softening 0.01, t = 5 (about five crossing times). Lagrangian radii "
+         "against the sphere's; the virial ratio 2K/|W|.",
+         thresholds=[Threshold("abs_lagrangian_r50_error", "<", 0.03, ("disph",), "Plummer (1911): the sphere "
+                               "is in equilibrium, its half-mass radius stays; 0.03 is 3 N^-1/2 at 10^4 particles "
+                               "(the sampling noise)", "all"),
+                     Threshold("abs_energy_drift", "<", 0.005, ("disph",), SELF_GRAVITY_ENERGY, "all")]),
+    Case("polytrope", 3, (16,), (27,), end_quick=3.0, end_full=10.0, figure="radial",
+         setup="The n = 1 polytrope (M = R = G = 1, γ = 2) from the Lane–Emden solution, on a stretched lattice, "
+         "softening 0.01; its dynamical time is 1 (quick mode: t = 3, the full suite t = 10).",
+         thresholds=[Threshold("abs_r90_error", "<", 0.02, DEFAULT_SCHEMES, "issue 17 item 3: the radius within "
+                               "2% (the radius holding 90% of the mass, against Lane–Emden's)", "all"),
+                     Threshold("abs_central_density_error", "<", 0.05, DEFAULT_SCHEMES, "issue 17 item 3: the central "
+                               "density within 5% (the innermost 1% of the mass, against Lane–Emden's)", "all")]),
+    Case("evrard", 3, (27,), (27,), figure="radial",
+         setup="Evrard's (1988) collapse, ρ = 1/(2πr), u = 0.05, γ = 5/3, G = M = R = 1, softening 0.01, "
+         "t = 0.8, about 10^4 particles; against the 1-D Lagrangian reference of vesph.exact.evrard at 5000 "
+         "shells (energy conserved to 1e-8; 2500 shells differ from it by 0.5% in L1 density).",
+         thresholds=[Threshold("abs_energy_drift", "<", 0.005, DEFAULT_SCHEMES, SELF_GRAVITY_ENERGY, "all"),
+                     Threshold("angular_momentum", "<", 0.005, DEFAULT_SCHEMES, "issue 17 item 2: angular momentum to "
+                               "0.5% (|L| against Σ m |r| |v|; the exact flow is radial)", "all"),
+                     Threshold("l1_rho", "<", 0.6, DEFAULT_SCHEMES, M + " (0.35-0.46 at 10^4)"),
+                     Threshold("l1_v", "<", 0.3, DEFAULT_SCHEMES, M + " (0.15-0.22 at 10^4)")]),
+    Case("evrard", 3, (12,), (27,), end_quick=3.0, end_full=3.0, figure="radial",
+         name="evrard-3d-t3", extra=("time.max_steps=6000",),
+         setup="Evrard's collapse as above, to t = 3 (quick mode: 900 particles), in at most 6000 steps (a "
+         "run whose steps collapse does not reach t = 3 and fails).",
+         thresholds=[Threshold("abs_energy_drift", "<", 0.005, DEFAULT_SCHEMES, SELF_GRAVITY_ENERGY, "all"),
+                     Threshold("angular_momentum", "<", 0.005, DEFAULT_SCHEMES, "issue 17 item 2: angular momentum to "
+                               "0.5% (|L| against Σ m |r| |v|)", "all")]),
 ]
 
 
@@ -297,6 +331,9 @@ def run_one(case: Case, scheme: str, resolution: int, quick: bool, out: Path, pr
     (d / "steps.csv").unlink(missing_ok=True)      # an earlier run's log is no record of this one
     try:
         r = run(params, out_dir=d, quiet=True, plot=False, overwrite=True)  # a case re-run replaces its output
+        if r.time < params["time.end"] * (1.0 - 1e-12):
+            raise ValueError(f"stopped at t = {r.time:.6g}, before time.end = {params['time.end']:g}, after "
+                             f"time.max_steps = {params['time.max_steps']} steps")
         final = r.arrays
         metrics = problems.metrics(case.problem, final, r.time, r.problem)
         metrics["energy_drift"] = float(r.energy_drift)
@@ -397,7 +434,7 @@ def figure(case: Case, records: dict, out: Path) -> Optional[Path]:
             if profile is not None:
                 ax.plot(r, profile.values(x - c, r, s), ",", alpha=0.5)
                 rr = np.linspace(0, profile.r_max, 200)
-                ax.plot(rr, profile.reference(rr), "k-", lw=1)
+                ax.plot(rr, profile.reference(rr, t) if profile.timed else profile.reference(rr), "k-", lw=1)
                 ax.set_ylabel(profile.label)
             else:
                 ax.plot(r, s["densities"], ",", alpha=0.5)

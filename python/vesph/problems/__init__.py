@@ -37,9 +37,11 @@ SPECS: Dict[str, ProblemSpec] = {s.name: s for s in (
     ProblemSpec("plummer", selfgravity.plummer, selfgravity.PLUMMER_DEFAULTS, selfgravity.plummer_metrics, (3,),
                 "a Plummer sphere in virial equilibrium, gravity only (collisionless)"),
     ProblemSpec("polytrope", selfgravity.polytrope, selfgravity.POLYTROPE_DEFAULTS, selfgravity.polytrope_metrics,
-                (3,), "the n = 1 polytrope in hydrostatic equilibrium (Lane-Emden), self-gravitating"),
+                (3,), "the n = 1 polytrope in hydrostatic equilibrium (Lane-Emden), self-gravitating",
+                profile=selfgravity.POLYTROPE_PROFILE),
     ProblemSpec("evrard", selfgravity.evrard, selfgravity.EVRARD_DEFAULTS, selfgravity.evrard_metrics, (3,),
-                "Evrard's (1988) adiabatic collapse of a cold gas sphere, rho ~ 1/r, self-gravitating"),
+                "Evrard's (1988) adiabatic collapse of a cold gas sphere, rho ~ 1/r, self-gravitating",
+                profile=selfgravity.EVRARD_PROFILE),
 )}
 
 #: problem name -> generator(dim, resolution, gamma) -> Problem

@@ -45,12 +45,14 @@ class RadialProfile:
     """A quantity against radius from the box centre, with its reference curve (the validation
     figure of a radial problem). `values(rel, r, arrays)` gives the particles' values from their
     offsets `rel` (N, dim) from the centre, radii `r` and the snapshot `arrays`; `reference(r)`
-    the curve, drawn for 0 <= r <= `r_max`; `label` names the quantity on the axis."""
+    (`reference(r, t)` when `timed`) the curve, drawn for 0 <= r <= `r_max`; `label` names the quantity on the axis."""
 
     label: str
     values: Callable
     reference: Callable
     r_max: float
+    #: whether the reference depends on time: reference(r, t)
+    timed: bool = False
 
 
 @dataclass(frozen=True)

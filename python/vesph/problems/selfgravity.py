@@ -24,7 +24,9 @@ import math
 
 import numpy as np
 
-from .base import Problem
+from functools import lru_cache
+
+from .base import Problem, RadialProfile
 from ._lattice import check_dim, lattice
 
 #: the softening every problem here defaults to (Plummer-equivalent, gravity.softening)
@@ -227,7 +229,67 @@ def polytrope_metrics(arrays: dict, time: float, problem) -> dict:
             "central_density_error": float(rho.mean() / polytrope_density(r[inner]).mean() - 1.0)}
 
 
-def evrard_metrics(arrays: dict, time: float, problem) -> dict:
-    """The Lagrangian radii holding 10%, 50% and 90% of the mass."""
-    return {f"lagrangian_r{int(100 * f)}": float(g)
-            for f, g in zip(LAGRANGIAN_FRACTIONS, lagrangian_radii(arrays))}
+#: shells of the 1-D reference solution the Evrard metrics compare with (vesph.exact.evrard; issue 17
+#: asks for at least 5000, and 2500 against 5000 differ by 0.5% in density at t = 0.8)
+EVRARD_REFERENCE_SHELLS = 5000
+#: the Evrard profiles are compared inside this radius (the sphere's initial one)
+EVRARD_RADIUS = 1.0
+
+
+@lru_cache(maxsize=8)
+def evrard_reference(time: float, shells: int = EVRARD_REFERENCE_SHELLS):
+    """The 1-D reference at `time` (profiles, energy history), computed once per process."""
+    from ..exact.evrard import reference
+
+    profiles, history = reference([time], shells)
+    return profiles[0], history
+
+
+def radial_velocity(rel: np.ndarray, r: np.ndarray, arrays: dict) -> np.ndarray:
+    """v·r̂ of each particle, from its offset `rel` from the centre."""
+    v = np.asarray(arrays["velocities"], dtype=float)
+    return (v * rel).sum(axis=1) / np.where(r > 0, r, 1.0)
+
+
+def evrard_metrics(arrays: dict, time: float, problem, shells: int = EVRARD_REFERENCE_SHELLS) -> dict:
+    """Against the 1-D reference at the same time: the L1 errors of rho, v_r and u (mass-weighted
+    mean |q_i - q_ref(r_i)| over the particles inside the initial radius, relative to the mass-weighted
+    mean |q_ref| there), the relative errors of the kinetic, thermal and potential energies, and the
+    angular momentum |L| relative to sum m |r| |v| (0 for the exact, radial flow)."""
+    from ..exact.evrard import interpolate
+
+    x = np.asarray(arrays["positions"], dtype=float)
+    m = np.asarray(arrays["masses"], dtype=float)
+    v = np.asarray(arrays["velocities"], dtype=float)
+    centre = (m[:, None] * x).sum(axis=0) / m.sum()
+    rel = x - centre
+    r = np.sqrt((rel**2).sum(axis=1))
+    profile, history = evrard_reference(float(time), shells)
+    ref = interpolate(profile, r)
+    inside = r < EVRARD_RADIUS
+    got = {"rho": np.asarray(arrays["densities"], dtype=float), "v": radial_velocity(rel, r, arrays),
+           "u": np.asarray(arrays["internal_energies"], dtype=float)}
+    out = {}
+    w = m[inside]
+    for q in ("rho", "v", "u"):
+        out[f"l1_{q}"] = float((w * np.abs(got[q][inside] - ref[q][inside])).sum()
+                               / (w * np.abs(ref[q][inside])).sum())
+    energies = {"kinetic": 0.5 * (m * (v**2).sum(axis=1)).sum(), "thermal": (m * got["u"]).sum()}
+    if "potentials" in arrays:
+        energies["potential"] = 0.5 * (m * np.asarray(arrays["potentials"], dtype=float)).sum()
+    for k, e in energies.items():
+        out[f"{k}_energy_error"] = float(e / np.interp(time, history["t"], history[k]) - 1.0)
+    spin = (m[:, None] * np.cross(rel, v)).sum(axis=0)
+    out["angular_momentum"] = float(np.sqrt((spin**2).sum()) / (m * r * np.sqrt((v**2).sum(axis=1))).sum())
+    return out
+
+
+def _evrard_reference_velocity(r, t):
+    from ..exact.evrard import interpolate
+
+    return interpolate(evrard_reference(float(t))[0], r)["v"]
+
+
+POLYTROPE_PROFILE = RadialProfile(r"$\rho$", lambda rel, r, arrays: np.asarray(arrays["densities"]),
+                                  polytrope_density, 1.2)
+EVRARD_PROFILE = RadialProfile(r"$v_r$", radial_velocity, _evrard_reference_velocity, 1.2, timed=True)
