@@ -214,3 +214,14 @@ def test_distributed_snapshots_read_as_the_gathered_file(tmp_path):
     rank_file(master, 1).unlink()  # HDF5 would read zeros for it: vesph refuses
     with pytest.raises(ValueError, match="rank file .*missing"):
         read_snapshot(master)
+
+
+def test_self_gravity_on_several_ranks_is_refused_naming_why(tmp_path):
+    # the tree is not distributed yet (issue 17): a clear one-line error, and nothing written
+    out = tmp_path / "run"
+    cmd = ["mpirun", "-n", "2", "--bind-to", "none", sys.executable, "-m", "vesph.cli", "run", "evrard",
+           "--set", "problem.resolution=8", "--out", str(out), "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
+    assert r.returncode != 0
+    assert "self-gravity runs on one MPI rank only" in r.stderr and "got 2 ranks" in r.stderr
+    assert not list(out.glob("snapshot_*.hdf5"))

@@ -20,6 +20,14 @@
 //! 2022, which turns conduction down where viscosity is strong). Density in
 //! it is ρ_h = m (η/h)^D, as in the viscosity
 //! (`crate::viscosity::smoothing_length_density`).
+//!
+//! With gravity, a pressure gradient is no sign of a discontinuity: a star
+//! in hydrostatic equilibrium has one everywhere, and Price's signal velocity
+//! would conduct heat outwards through it (measured: the n = 1 polytrope's
+//! radius grew 14% in three dynamical times). There the signal velocity is
+//! v_sig^u = |v_ij·r̂_ij| instead, which vanishes in equilibrium (Wadsley,
+//! Veeravalli & Couchman 2008; Price et al. 2018, Phantom, section 2.2.8):
+//! `conduction.signal: auto` picks it when gravity or an external potential is on.
 
 /// Parameters of the conduction.
 #[derive(Clone, Copy, Debug)]
@@ -29,18 +37,23 @@ pub struct Conduction {
     /// the power k of the relative pressure jump |Δp|/(p_i + p_j) that
     /// weights the pair (0: Price's form unweighted)
     pub pressure_jump_power: f64,
+    /// the signal velocity |v_ij·r̂_ij| (for self-gravitating flows) instead of
+    /// Price's sqrt(|p_i - p_j| / ρ̄_ij)
+    pub velocity_signal: bool,
 }
 
 impl Conduction {
     /// The pair coefficient κ_ij = α_u s_ij^k v_sig^u / ρ̄_ij for pairs that do not
     /// approach (v_ij·r_ij ≥ 0; 0 for those that do), symmetric in i and j
-    /// bit for bit, so that
+    /// bit for bit, with v_sig^u Price's sqrt(|Δp|/ρ̄), or v_ij·r_ij / r
+    /// (`rinv` = 1/r) with the velocity signal, so that
     ///   dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂_ij·∇_i W_ij
     /// (formulations.md (F44); Price 2008, for U = m u): antisymmetric in i and j, so the
     /// pair exchanges energy and creates none. With ∇_i W_ij = g dx this is
     /// m_i m_j κ_ij (u_i - u_j) g r, and g < 0 takes energy from the hotter.
     #[inline(always)]
-    pub fn pair(&self, pi: f64, pj: f64, rhoi: f64, rhoj: f64, vdotr: f64) -> f64 {
+    #[allow(clippy::too_many_arguments)]
+    pub fn pair(&self, pi: f64, pj: f64, rhoi: f64, rhoj: f64, vdotr: f64, rinv: f64) -> f64 {
         // branch-free for the force loop: receding pairs get 0 through `apart`, and p_i = p_j
         // (both 0 included) through jump = 0. sqrt(|Δp|/ρ̄)/ρ̄ = sqrt(|Δp| ρ̄)/ρ̄², so that the
         // default k = 2 takes one square root and one division (a power function would cost as
@@ -48,6 +61,16 @@ impl Conduction {
         let rho_mean = 0.5 * (rhoi + rhoj);
         let jump = (pi - pj).abs();
         let apart = if vdotr >= 0.0 { self.alpha } else { 0.0 };
+        if self.velocity_signal {
+            // α s^k |v·r̂| / ρ̄
+            let k = self.pressure_jump_power;
+            let weight = if k == 0.0 {
+                1.0
+            } else {
+                (jump / (pi + pj).max(f64::MIN_POSITIVE)).powf(k)
+            };
+            return apart * weight * vdotr * rinv / rho_mean.max(f64::MIN_POSITIVE);
+        }
         let root = (jump * rho_mean).sqrt();
         let rho2 = rho_mean * rho_mean;
         let k = self.pressure_jump_power;
@@ -83,23 +106,41 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_velocity_signal_is_off_at_rest_whatever_the_pressure_gradient() {
+        let c = Conduction {
+            alpha: 2.0,
+            pressure_jump_power: 0.0,
+            velocity_signal: true,
+        };
+        // hydrostatic equilibrium: a pressure gradient, no motion
+        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, 0.0, 4.0), 0.0);
+        // receding at v·r̂ = 0.3: α |v·r̂| / ρ̄, the same both ways; approaching: 0
+        let k = c.pair(2.5, 0.5, 1.0, 3.0, 0.6, 0.5);
+        assert!((k - 2.0 * 0.3 / 2.0).abs() < 1e-15);
+        assert_eq!(k, c.pair(0.5, 2.5, 3.0, 1.0, 0.6, 0.5));
+        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, -0.6, 0.5), 0.0);
+    }
+
+    #[test]
     fn the_switch_is_off_in_pressure_equilibrium_and_symmetric() {
         let c = Conduction {
             alpha: 1.0,
             pressure_jump_power: 0.0,
+            velocity_signal: false,
         };
         // a contact in pressure equilibrium: densities 1 and 4, the same p
-        assert_eq!(c.pair(0.6, 0.6, 1.0, 4.0, 0.0), 0.0);
+        assert_eq!(c.pair(0.6, 0.6, 1.0, 4.0, 0.0, 1.0), 0.0);
         // across a jump: α sqrt(|Δp|/ρ̄)/ρ̄, the same both ways
-        let k = c.pair(2.5, 0.5, 1.0, 3.0, 0.1);
-        assert_eq!(k, c.pair(0.5, 2.5, 3.0, 1.0, 0.1));
+        let k = c.pair(2.5, 0.5, 1.0, 3.0, 0.1, 1.0);
+        assert_eq!(k, c.pair(0.5, 2.5, 3.0, 1.0, 0.1, 1.0));
         assert!((k - (2.0f64 / 2.0).sqrt() / 2.0).abs() < 1e-15);
         // at rest it acts; between approaching particles (a shock) it does not
-        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, 0.0), k);
-        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, -1e-9), 0.0);
+        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, 0.0, 1.0), k);
+        assert_eq!(c.pair(2.5, 0.5, 1.0, 3.0, -1e-9, 1.0), 0.0);
         assert!(!Conduction {
             alpha: 0.0,
-            pressure_jump_power: 0.0
+            pressure_jump_power: 0.0,
+            velocity_signal: false,
         }
         .is_on());
     }
@@ -109,13 +150,15 @@ mod tests {
         let price = Conduction {
             alpha: 8.0,
             pressure_jump_power: 0.0,
+            velocity_signal: false,
         };
         let weighted = Conduction {
             alpha: 8.0,
             pressure_jump_power: 2.0,
+            velocity_signal: false,
         };
         let ratio = |pi: f64, pj: f64| {
-            weighted.pair(pi, pj, 1.0, 2.0, 0.0) / price.pair(pi, pj, 1.0, 2.0, 0.0)
+            weighted.pair(pi, pj, 1.0, 2.0, 0.0, 1.0) / price.pair(pi, pj, 1.0, 2.0, 0.0, 1.0)
         };
         // s = |Δp| / (p_i + p_j): 2% pressure noise is weighted by s² = 1e-4
         assert!((ratio(1.02, 0.98) - 0.02f64.powi(2)).abs() < 1e-15);
@@ -123,9 +166,9 @@ mod tests {
         assert!((ratio(1e5, 1e-5) - 1.0).abs() < 1e-9);
         // symmetric bit for bit, and 0 in pressure equilibrium (no 0/0 when both p are 0)
         assert_eq!(
-            weighted.pair(3.0, 0.5, 1.0, 2.0, 0.0),
-            weighted.pair(0.5, 3.0, 2.0, 1.0, 0.0)
+            weighted.pair(3.0, 0.5, 1.0, 2.0, 0.0, 1.0),
+            weighted.pair(0.5, 3.0, 2.0, 1.0, 0.0, 1.0)
         );
-        assert_eq!(weighted.pair(0.0, 0.0, 1.0, 2.0, 0.0), 0.0);
+        assert_eq!(weighted.pair(0.0, 0.0, 1.0, 2.0, 0.0, 1.0), 0.0);
     }
 }

@@ -244,7 +244,7 @@ fn sum_pairs<const D: usize, L: PairLaw<D>, const SCATTER: bool>(
         // dU_i/dt ∋ m_i m_j κ_ij (u_i - u_j) r̂·∇_i W_ij, r̂·∇_i W_ij = ḡ r (crate::conduction);
         // j's exchange is exactly minus i's
         let exchange = if conducting {
-            let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr);
+            let kappa = conduction.pair(pi, p.pressure[j], rhoi, rhoj, vdotr, rinv);
             Conduction::heat(mi, mj, kappa, ui, p.thermal_energy[j] / mj, gbar, r)
         } else {
             0.0

@@ -137,6 +137,7 @@ impl Default for Config {
             conduction: Conduction {
                 alpha: f64::NAN,
                 pressure_jump_power: f64::NAN,
+                velocity_signal: false,
             },
             hydro_forces: true,
             gravity: GravitySettings {

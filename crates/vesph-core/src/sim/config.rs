@@ -63,6 +63,7 @@ impl Settings for Config {
         Key::new("external.x", Default::Float(0.0), Rule::Any, "the external potential's centre, x"),
         Key::new("external.y", Default::Float(0.0), Rule::Any, "the external potential's centre, y"),
         Key::new("external.z", Default::Float(0.0), Rule::Any, "the external potential's centre, z"),
+        Key::new("conduction.signal", Default::Text("auto"), Rule::OneOf(&["auto", "pressure", "velocity"]), "the signal velocity of the conduction: pressure = Price's sqrt(|p_i - p_j| / rho), which a pressure jump switches on; velocity = |v_ij . r_ij| / r, which vanishes at rest, so that a self-gravitating body in hydrostatic equilibrium (a pressure gradient everywhere) does not conduct (Wadsley et al. 2008, Phantom); auto = velocity with gravity or an external potential, pressure otherwise"),
         Key::new("time.cfl", Default::Float(0.3), Rule::within(0.0, 1.0), "Courant factor of the time step"),
         Key {
             allow_inf: true,
@@ -114,6 +115,11 @@ impl Settings for Config {
             "external.x" => Value::Float(self.external.centre[0]),
             "external.y" => Value::Float(self.external.centre[1]),
             "external.z" => Value::Float(self.external.centre[2]),
+            "conduction.signal" => text(if self.conduction.velocity_signal {
+                "velocity"
+            } else {
+                "pressure"
+            }),
             "time.cfl" => Value::Float(self.cfl),
             "time.dt_max" => Value::Float(self.dt_max),
             "time.individual_steps" => Value::Bool(self.individual_steps),
@@ -179,6 +185,8 @@ impl Settings for Config {
             "external.x" => self.external.centre[0] = v.as_f64(),
             "external.y" => self.external.centre[1] = v.as_f64(),
             "external.z" => self.external.centre[2] = v.as_f64(),
+            // `auto` is pressure here; [`Config::from_settings`] makes it velocity with gravity
+            "conduction.signal" => self.conduction.velocity_signal = v.as_text() == "velocity",
             "time.cfl" => self.cfl = v.as_f64(),
             "time.dt_max" => self.dt_max = v.as_f64(),
             "time.individual_steps" => self.individual_steps = v.as_bool(),
@@ -238,6 +246,10 @@ impl Config {
         let auto = |name: &str| given(name).is_none_or(|v| v.as_text() == "auto");
         if auto("hydro.kernel") {
             c.kernel = c.scheme.info().default_kernel;
+        }
+        if auto("conduction.signal") {
+            // a pressure gradient is no discontinuity where gravity holds it
+            c.conduction.velocity_signal = c.gravity.enabled || c.external.is_on();
         }
         if dim == 1 && auto("viscosity.balsara") {
             // shear needs two dimensions
@@ -312,6 +324,7 @@ mod tests {
                 // `auto` resolves to the scheme's kernel and to the switch on
                 "hydro.kernel" => Value::Text("cubic".into()),
                 "viscosity.balsara" => Value::Text("on".into()),
+                "conduction.signal" => Value::Text("pressure".into()),
                 _ => key.default.value(),
             };
             assert_eq!(c.get(key.name), want, "{}", key.name);
