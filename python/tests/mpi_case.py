@@ -3,7 +3,8 @@ plainly, for the serial reference): PROBLEM DIM RESOLUTION SCHEME[:SOLVER] STEPS
 
 Takes STEPS global steps and writes the particle arrays, sorted by ID, and the
 time to OUT (.npz) from rank 0. With INDIVIDUAL_STEPS set, the steps are
-individual (each engine step is a cycle through the time bins). With CHECKPOINT_AT, the run stops there,
+individual (each engine step is a cycle through the time bins). With GRAVITY_ONLY,
+the hydrodynamic forces are off. THREADS (default 1) sets the threads per rank. With CHECKPOINT_AT, the run stops there,
 writes a checkpoint (with DISTRIBUTED_CHECKPOINT, a file per rank and a
 master file), and a new engine resumed from it takes the rest.
 """
@@ -35,14 +36,17 @@ def main(problem, dim, resolution, scheme, steps, out):
     extra = {"scheme_solver": solver} if solver else {}
     if os.environ.get("INDIVIDUAL_STEPS"):
         extra["individual_steps"] = True
+    if os.environ.get("GRAVITY_ONLY"):
+        extra["hydro_forces"] = False
     if os.environ.get("DISSIPATION_SWITCHES"):
         # the time-dependent viscosity (off by default) and conduction at Price's strength, not the default 8
         extra.update(conduction_alpha=1.0, viscosity_time_dependent=True)
+    threads = int(os.environ.get("THREADS", "1"))
     if problem == "strip":
-        sim = strip(resolution, scheme=name, threads=1, **extra)
+        sim = strip(resolution, scheme=name, threads=threads, **extra)
     else:
-        sim = Simulation.from_problem(problem, dim=int(dim), resolution=int(resolution), scheme=name, threads=1,
-                                      **extra)
+        sim = Simulation.from_problem(problem, dim=int(dim), resolution=int(resolution), scheme=name,
+                                      threads=threads, **extra)
     split = int(os.environ.get("CHECKPOINT_AT", "0"))
     engine = sim.engine
     for k in range(int(steps)):

@@ -216,12 +216,52 @@ def test_distributed_snapshots_read_as_the_gathered_file(tmp_path):
         read_snapshot(master)
 
 
-def test_self_gravity_on_several_ranks_is_refused_naming_why(tmp_path):
-    # the tree is not distributed yet (issue 17): a clear one-line error, and nothing written
-    out = tmp_path / "run"
-    cmd = ["mpirun", "-n", "2", "--bind-to", "none", sys.executable, "-m", "vesph.cli", "run", "evrard",
-           "--set", "problem.resolution=8", "--out", str(out), "--quiet"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env(), timeout=300)
-    assert r.returncode != 0
-    assert "self-gravity runs on one MPI rank only" in r.stderr and "got 2 ranks" in r.stderr
-    assert not list(out.glob("snapshot_*.hdf5"))
+EVRARD = ("evrard", 3, 16)  # 2176 particles
+
+
+def relative_errors(a, b):
+    """|a - b| / |b| per particle, for (N, 3) fields."""
+    return np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
+def test_self_gravity_on_several_ranks_matches_the_serial_field_to_the_force_accuracy(ranks, tmp_path,
+                                                                                     monkeypatch):
+    # gravity alone (the hydrodynamic forces off) on the Evrard sphere: each rank's tree walked with the
+    # others' local essential trees, at the first pass (the geometric criterion) and after 3 steps
+    # (the relative criterion against the last accelerations)
+    monkeypatch.setitem(CASES, "evrard-3d", EVRARD)
+    alone = {"GRAVITY_ONLY": "1"}
+    for steps in (0, 3):
+        monkeypatch.setattr(sys.modules[__name__], "STEPS", steps)
+        ref = launch(0, "evrard-3d", "disph", tmp_path / f"serial-{steps}.npz", alone)
+        got = launch(ranks, "evrard-3d", "disph", tmp_path / f"mpi-{steps}.npz", alone)
+        field = dict(g=1.0, softening=0.01, opening_angle=0.0)
+        exact, _, _ = _engine.gravity_field(ref["positions"], ref["masses"], **field)
+        exact_here, phi, _ = _engine.gravity_field(got["positions"], got["masses"], **field)
+        serial_error = np.percentile(relative_errors(ref["accelerations"], exact), 99)
+        mpi_error = np.percentile(relative_errors(got["accelerations"], exact_here), 99)
+        # (after 3 steps the positions differ by ~1e-7: the forces differed)
+        difference = np.percentile(relative_errors(got["accelerations"], ref["accelerations"]), 99)
+        if steps == 0:
+            # issue 17's force accuracy at the default opening angle: the 99th percentile below 1e-3
+            assert serial_error < 1e-3 and mpi_error < 1e-3, (serial_error, mpi_error)
+        # the decomposition moves the field by less than the tree's own error
+        assert difference < serial_error, (steps, difference, serial_error)
+        assert float(np.abs(got["potentials"] - phi).max()) < 1e-3 * float(np.abs(phi).max())
+
+
+@pytest.mark.parametrize("extra", [{}, INDIVIDUAL], ids=["global-steps", "individual-steps"])
+def test_the_evrard_collapse_on_two_ranks_follows_the_serial_run(extra, tmp_path, monkeypatch):
+    # gravity and hydrodynamics, 20 steps (or cycles through the time bins): the same bits on 1 and
+    # 2 threads per rank, and the serial run's state to the force accuracy
+    monkeypatch.setitem(CASES, "evrard-3d", EVRARD)
+    monkeypatch.setattr(sys.modules[__name__], "STEPS", 20)
+    ref = launch(0, "evrard-3d", "disph", tmp_path / "serial.npz", extra)
+    got = launch(2, "evrard-3d", "disph", tmp_path / "mpi.npz", extra)
+    twice = launch(2, "evrard-3d", "disph", tmp_path / "threads.npz", {**extra, "THREADS": "2"})
+    assert_same_bits(got, twice)
+    assert float(got["time"]) == pytest.approx(float(ref["time"]), rel=1e-4)
+    # speeds after 20 steps from rest: the serial run's, to the force accuracy (1e-3 of the largest)
+    dv = np.linalg.norm(got["velocities"] - ref["velocities"], axis=1).max()
+    assert dv < 1e-3 * np.linalg.norm(ref["velocities"], axis=1).max(), dv

@@ -30,6 +30,7 @@
 
 use rayon::prelude::*;
 
+use crate::comm::Comm;
 use crate::geometry::{dot, sub, Vector};
 
 /// Particles per leaf of the tree: leaves of at most this many are summed
@@ -218,8 +219,11 @@ struct Node<const D: usize> {
     count: u32,
     /// the node after this one's subtree in depth-first order
     next: u32,
-    /// whether it has no children
+    /// whether it has no children (in an essential tree: none that were sent)
     leaf: bool,
+    /// in an essential tree, whether its members were not sent, so that it
+    /// can only be used whole
+    whole: bool,
 }
 
 /// The tree over a set of particles, with its scratch kept between builds.
@@ -237,6 +241,8 @@ pub struct Tree<const D: usize> {
     scratch: Vec<u32>,
     /// (acceleration, potential) of every slot, from the last walk
     out: Vec<(Vector<D>, f64)>,
+    /// the other ranks' essential trees, from the last [`Self::share`]
+    remote: Forest<D>,
 }
 
 impl<const D: usize> Tree<D> {
@@ -248,6 +254,7 @@ impl<const D: usize> Tree<D> {
         self.order.clear();
         self.order.extend(0..n as u32);
         self.scratch.resize(n, 0);
+        self.remote.clear();
         if n == 0 {
             return;
         }
@@ -306,6 +313,7 @@ impl<const D: usize> Tree<D> {
             count: count as u32,
             next: 0,
             leaf: true,
+            whole: false,
         });
         if count <= LEAF_SIZE || depth >= MAX_DEPTH {
             self.leaf_moments(index, positions, masses);
@@ -501,7 +509,8 @@ impl<const D: usize> Tree<D> {
 
     /// A group's interaction list: the nodes it accepts, copied into `list`'s
     /// columns, and the leaves it opens, as runs of slots (neighbouring
-    /// leaves merged), in the walk's order.
+    /// leaves merged), in the walk's order; then the same over the other
+    /// ranks' essential trees ([`Self::import`]).
     fn interaction_list(
         &self,
         group: &Node<D>,
@@ -511,58 +520,39 @@ impl<const D: usize> Tree<D> {
         list: &mut Interactions,
     ) {
         list.clear(D);
-        // (1/θ², α |a| / G): the geometric bound, and the relative one (0: none)
-        let (inv_theta2, tolerance) = match opening {
-            Opening::Geometric(theta) => (1.0 / (theta * theta), 0.0),
-            Opening::Relative {
-                alpha,
-                previous,
-                theta,
-            } => {
-                let members =
-                    &self.order[group.start as usize..(group.start + group.count) as usize];
-                let a_min = members.iter().fold(f64::INFINITY, |a, &i| {
+        let members = &self.order[group.start as usize..(group.start + group.count) as usize];
+        let a_min = match opening {
+            Opening::Geometric(_) => 0.0,
+            Opening::Relative { previous, .. } => members
+                .iter()
+                .fold(f64::INFINITY, |a, &i| {
                     let p = &previous[i as usize];
                     a.min(dot(p, p))
-                });
-                let a_min = a_min.sqrt();
-                if a_min > 0.0 && a_min.is_finite() {
-                    (
-                        1.0 / (RELATIVE_THETA_MAX * RELATIVE_THETA_MAX),
-                        alpha * a_min / g,
-                    )
-                } else {
-                    (1.0 / (theta * theta), 0.0)
-                }
-            }
+                })
+                .sqrt(),
         };
-        let mut i = 0;
-        while i < self.nodes.len() {
-            let node = &self.nodes[i];
-            // the distance from the node's centre of mass to the group's box
-            let mut d2 = 0.0;
-            for k in 0..D {
-                let e = (group.lo[k] - node.com[k])
-                    .max(node.com[k] - group.hi[k])
-                    .max(0.0);
-                d2 += e * e;
+        let test = Acceptance::new(opening, g, support, a_min);
+        let accepts = |node: &Node<D>| test.accepts(node, &group.lo, &group.hi);
+        walk_nodes(&self.nodes, accepts, |_, node, verdict| match verdict {
+            Verdict::Whole => list.accept(node),
+            Verdict::OpenedLeaf => list.open(node.start, node.count),
+            Verdict::Opened => {}
+        });
+        walk_nodes(&self.remote.nodes, accepts, |_, node, verdict| {
+            // a node sent whole passes every test of the boxes it was sent
+            // for, and so every group's test in them ([`Self::export_boxes`]):
+            // the multipole is all there is of it
+            debug_assert!(
+                verdict == Verdict::Whole || !node.whole,
+                "an essential tree lacks members"
+            );
+            match verdict {
+                Verdict::Whole => list.accept(node),
+                Verdict::OpenedLeaf if node.whole => list.accept(node),
+                Verdict::OpenedLeaf => list.open_remote(node.start, node.count),
+                Verdict::Opened => {}
             }
-            let outside = node.b_max + support;
-            let b2 = node.b_max * node.b_max;
-            let mut accept = d2 > b2 * inv_theta2 && d2 > outside * outside;
-            if tolerance > 0.0 {
-                accept &= node.mass * b2 * node.b_max <= tolerance * d2 * d2 * d2.sqrt();
-            }
-            if accept {
-                list.accept(node);
-                i = node.next as usize;
-            } else if node.leaf {
-                list.open(node.start, node.count);
-                i = node.next as usize;
-            } else {
-                i += 1;
-            }
-        }
+        });
     }
 
     /// (acceleration, potential) per unit G at slot s from a group's list.
@@ -598,45 +588,456 @@ impl<const D: usize> Tree<D> {
                 acc[k] += qr[k] * inv_r5 - radial * r[k];
             }
         }
-        // the opened leaves: Newtonian beyond the softening (branch-free, so
-        // that it vectorises), then the few pairs inside it
-        let h2 = support * support;
-        let inv_support = 1.0 / support;
-        for &(start, end) in &list.runs {
-            let (start, end) = (start as usize, end as usize);
-            let mut near = false;
-            for t in start..end {
-                let mut r = [0.0; D];
-                for k in 0..D {
-                    r[k] = x[k] - self.pos[t][k];
-                }
-                let r2 = dot(&r, &r);
-                let far = r2 >= h2;
-                near |= !far;
-                let inv = 1.0 / (if far { r2 } else { 1.0 }).sqrt();
-                let m = if far { self.mass[t] } else { 0.0 };
-                phi -= m * inv;
-                let f = m * inv * inv * inv;
-                for k in 0..D {
-                    acc[k] -= f * r[k];
-                }
+        // the opened leaves, this rank's and the other ranks'
+        add_particles(
+            &x, s, &self.pos, &self.mass, &list.runs, support, &mut acc, &mut phi,
+        );
+        let remote = &self.remote;
+        let none = usize::MAX;
+        add_particles(
+            &x,
+            none,
+            &remote.pos,
+            &remote.mass,
+            &list.remote_runs,
+            support,
+            &mut acc,
+            &mut phi,
+        );
+        (acc, phi)
+    }
+}
+
+/// Adds to (`acc`, `phi`) per unit G at `x` the particles of `runs` (slots
+/// of `pos` and `mass`), all but slot `skip` (the particle itself):
+/// Newtonian beyond the softening (branch-free, so that it vectorises), then
+/// the few pairs inside it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn add_particles<const D: usize>(
+    x: &Vector<D>,
+    skip: usize,
+    pos: &[Vector<D>],
+    mass: &[f64],
+    runs: &[(u32, u32)],
+    support: f64,
+    acc: &mut Vector<D>,
+    phi: &mut f64,
+) {
+    let h2 = support * support;
+    let inv_support = 1.0 / support;
+    for &(start, end) in runs {
+        let (start, end) = (start as usize, end as usize);
+        let mut near = false;
+        for t in start..end {
+            let mut r = [0.0; D];
+            for k in 0..D {
+                r[k] = x[k] - pos[t][k];
             }
-            if near {
-                for t in start..end {
-                    let r = sub(&x, &self.pos[t]);
-                    let r2 = dot(&r, &r);
-                    if r2 >= h2 || t == s {
-                        continue;
-                    }
-                    let (f, p) = softened(r2, support, inv_support);
-                    phi += self.mass[t] * p;
-                    for k in 0..D {
-                        acc[k] -= self.mass[t] * f * r[k];
-                    }
+            let r2 = dot(&r, &r);
+            let far = r2 >= h2;
+            near |= !far;
+            let inv = 1.0 / (if far { r2 } else { 1.0 }).sqrt();
+            let m = if far { mass[t] } else { 0.0 };
+            *phi -= m * inv;
+            let f = m * inv * inv * inv;
+            for k in 0..D {
+                acc[k] -= f * r[k];
+            }
+        }
+        if near {
+            for t in start..end {
+                let r = sub(x, &pos[t]);
+                let r2 = dot(&r, &r);
+                if r2 >= h2 || t == skip {
+                    continue;
+                }
+                let (f, p) = softened(r2, support, inv_support);
+                *phi += mass[t] * p;
+                for k in 0..D {
+                    acc[k] -= mass[t] * f * r[k];
                 }
             }
         }
-        (acc, phi)
+    }
+}
+
+/// What a walk did with a node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Verdict {
+    /// used whole, by its multipole
+    Whole,
+    /// a leaf that was opened: its members are summed one by one
+    OpenedLeaf,
+    /// an inner node that was opened: the walk goes on into its children
+    Opened,
+}
+
+/// Walks `nodes` (a forest in depth-first order, linked by `next`) from the
+/// first root: each node that `accepts` takes is used whole, each other node
+/// is opened, and `visit(index, node, verdict)` hears of every node reached.
+#[inline(always)]
+fn walk_nodes<const D: usize>(
+    nodes: &[Node<D>],
+    accepts: impl Fn(&Node<D>) -> bool,
+    mut visit: impl FnMut(usize, &Node<D>, Verdict),
+) {
+    let mut i = 0;
+    while i < nodes.len() {
+        let node = &nodes[i];
+        if accepts(node) {
+            visit(i, node, Verdict::Whole);
+            i = node.next as usize;
+        } else if node.leaf {
+            visit(i, node, Verdict::OpenedLeaf);
+            i = node.next as usize;
+        } else {
+            visit(i, node, Verdict::Opened);
+            i += 1;
+        }
+    }
+}
+
+/// One opening test, for the particles in a box: whether a node is used
+/// whole for them ([`Opening`]).
+#[derive(Clone, Copy, Debug)]
+struct Acceptance {
+    /// 1/θ²: the geometric bound d_min² > b_max² / θ²
+    inv_theta2: f64,
+    /// α |a| / G of the relative criterion (0: the geometric test alone)
+    tolerance: f64,
+    /// H_ε: d_min > b_max + H_ε
+    support: f64,
+}
+
+impl Acceptance {
+    /// The test for particles whose smallest previous |a| is `a_min` (for
+    /// the relative criterion; 0 or not finite: none, the geometric test).
+    fn new<const D: usize>(opening: Opening<'_, D>, g: f64, support: f64, a_min: f64) -> Self {
+        let geometric = |theta: f64| Acceptance {
+            inv_theta2: 1.0 / (theta * theta),
+            tolerance: 0.0,
+            support,
+        };
+        match opening {
+            Opening::Geometric(theta) => geometric(theta),
+            Opening::Relative { alpha, theta, .. } => {
+                if a_min > 0.0 && a_min.is_finite() {
+                    Acceptance {
+                        inv_theta2: 1.0 / (RELATIVE_THETA_MAX * RELATIVE_THETA_MAX),
+                        tolerance: alpha * a_min / g,
+                        support,
+                    }
+                } else {
+                    geometric(theta)
+                }
+            }
+        }
+    }
+
+    /// Whether `node` is used whole for the box `lo..hi`. The test only
+    /// gets easier for a box inside this one, or with a larger tolerance.
+    #[inline(always)]
+    fn accepts<const D: usize>(&self, node: &Node<D>, lo: &Vector<D>, hi: &Vector<D>) -> bool {
+        // the distance from the node's centre of mass to the box
+        let mut d2 = 0.0;
+        for k in 0..D {
+            let e = (lo[k] - node.com[k]).max(node.com[k] - hi[k]).max(0.0);
+            d2 += e * e;
+        }
+        let outside = node.b_max + self.support;
+        let b2 = node.b_max * node.b_max;
+        let mut accept = d2 > b2 * self.inv_theta2 && d2 > outside * outside;
+        if self.tolerance > 0.0 {
+            accept &= node.mass * b2 * node.b_max <= self.tolerance * d2 * d2 * d2.sqrt();
+        }
+        accept
+    }
+}
+
+/// Particles per export box: the tree nodes of at most this many (whose
+/// parent has more) are the boxes a rank asks the others for.
+const EXPORT_BOX_SIZE: usize = 256;
+
+/// Words per export box: lo (D), hi (D), whether a member lacks a positive
+/// finite previous |a|, and the smallest positive one (0: none).
+const fn box_words(dim: usize) -> usize {
+    2 * dim + 2
+}
+
+/// Words per node of an essential tree: centre of mass (D), mass, the
+/// quadrupole's D(D+1)/2 components, b_max, `next` within the tree, and
+/// the members sent (−1: none, used whole; 0: an opened inner node).
+const fn node_words(dim: usize) -> usize {
+    dim + 1 + dim * (dim + 1) / 2 + 3
+}
+
+/// The nodes of a walk: a node used whole for some box (bit 0), or opened (bit 1).
+const MARK_WHOLE: u8 = 1;
+const MARK_OPENED: u8 = 2;
+
+/// Other ranks' local essential trees: their nodes in depth-first order,
+/// one tree after another (each root's `next` is the following root), and
+/// the members of their opened leaves.
+#[derive(Default)]
+struct Forest<const D: usize> {
+    nodes: Vec<Node<D>>,
+    pos: Vec<Vector<D>>,
+    mass: Vec<f64>,
+}
+
+impl<const D: usize> Forest<D> {
+    fn clear(&mut self) {
+        self.nodes.clear();
+        self.pos.clear();
+        self.mass.clear();
+    }
+}
+
+impl<const D: usize> Tree<D> {
+    /// Self-gravity over several ranks: sends every other rank the part of
+    /// this rank's tree its particles need, a *local essential tree*
+    /// (Salmon 1991; Warren & Salmon 1993), and receives theirs, for the next
+    /// [`Self::walk`] to use beside the local tree. Each rank asks for its
+    /// export boxes (the nodes of at most [`EXPORT_BOX_SIZE`] particles with
+    /// one to be computed); the others walk their trees against each box with
+    /// a test no group inside it can fail where the box passes, and send
+    /// every node a box reached: a node every box used whole as its
+    /// multipole only, an opened leaf with its particles. The walk then
+    /// treats those trees as it treats its own. Call between [`Self::build`]
+    /// and [`Self::walk`], with the same `opening` and `wanted`, on every
+    /// rank; on one rank it does nothing.
+    #[allow(clippy::too_many_arguments)]
+    pub fn share(
+        &mut self,
+        comm: &dyn Comm,
+        pool: &rayon::ThreadPool,
+        g: f64,
+        softening: f64,
+        opening: Opening<'_, D>,
+        wanted: Option<&[bool]>,
+    ) {
+        self.remote.clear();
+        if !comm.is_parallel() {
+            return;
+        }
+        let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
+        let mine = self.export_boxes(opening, wanted);
+        let counts = comm.gather_all(&[(mine.len() / box_words(D)) as f64]);
+        let boxes = comm.gather_all(&mine);
+        let me = comm.rank();
+        let mut send = vec![Vec::new(); comm.size()];
+        let mut at = 0;
+        for (r, &c) in counts.iter().enumerate() {
+            let words = &boxes[at..at + c as usize * box_words(D)];
+            at += words.len();
+            if r != me {
+                send[r] = pool.install(|| self.essential_tree(words, opening, g, support));
+            }
+        }
+        let (mut recv, mut sizes) = (Vec::new(), Vec::new());
+        comm.exchange(&send, &mut recv, &mut sizes);
+        self.import(&recv, &sizes);
+    }
+
+    /// This rank's export boxes (those with a `wanted` member), as words.
+    fn export_boxes(&self, opening: Opening<'_, D>, wanted: Option<&[bool]>) -> Vec<f64> {
+        let mut words = Vec::new();
+        let mut i = 0;
+        while i < self.nodes.len() {
+            let node = &self.nodes[i];
+            if node.count as usize > EXPORT_BOX_SIZE && !node.leaf {
+                i += 1;
+                continue;
+            }
+            i = node.next as usize;
+            let members = &self.order[node.start as usize..(node.start + node.count) as usize];
+            if !wanted.is_none_or(|w| members.iter().any(|&m| w[m as usize])) {
+                continue;
+            }
+            // the groups' |a| (`interaction_list`): none smaller than the
+            // smallest positive one, and a member without one makes a group
+            // fall back to the geometric test
+            let (mut lacking, mut smallest) = (false, f64::INFINITY);
+            if let Opening::Relative { previous, .. } = opening {
+                for &m in members {
+                    let a2 = dot(&previous[m as usize], &previous[m as usize]);
+                    if a2 > 0.0 && a2.is_finite() {
+                        smallest = smallest.min(a2);
+                    } else {
+                        lacking = true;
+                    }
+                }
+            }
+            words.extend_from_slice(&node.lo);
+            words.extend_from_slice(&node.hi);
+            words.push(if lacking { 1.0 } else { 0.0 });
+            words.push(if smallest.is_finite() {
+                smallest.sqrt()
+            } else {
+                0.0
+            });
+        }
+        words
+    }
+
+    /// The essential tree for another rank's export boxes `boxes` (words of
+    /// [`Self::export_boxes`]), as words: [nodes, particles], then the nodes
+    /// ([`node_words`]), then each sent particle's position and mass.
+    fn essential_tree(
+        &self,
+        boxes: &[f64],
+        opening: Opening<'_, D>,
+        g: f64,
+        support: f64,
+    ) -> Vec<f64> {
+        let nodes = &self.nodes;
+        let bw = box_words(D);
+        // every node some box reached, and how (the same marks on any thread count)
+        let marks = (0..boxes.len() / bw)
+            .into_par_iter()
+            .fold(
+                || vec![0u8; nodes.len()],
+                |mut marks, b| {
+                    let w = &boxes[b * bw..(b + 1) * bw];
+                    let lo: Vector<D> = std::array::from_fn(|k| w[k]);
+                    let hi: Vector<D> = std::array::from_fn(|k| w[D + k]);
+                    let (lacking, smallest) = (w[2 * D] != 0.0, w[2 * D + 1]);
+                    // every group in the box passes both tests where the box does:
+                    // the geometric one (a group lacking |a|), the relative one at
+                    // the box's smallest |a| (the others)
+                    let mut tests = Vec::with_capacity(2);
+                    if lacking || smallest == 0.0 {
+                        tests.push(Acceptance::new(opening, g, support, 0.0));
+                    }
+                    if smallest > 0.0 {
+                        tests.push(Acceptance::new(opening, g, support, smallest));
+                    }
+                    let accepts = |node: &Node<D>| tests.iter().all(|t| t.accepts(node, &lo, &hi));
+                    walk_nodes(nodes, accepts, |i, _, verdict| {
+                        marks[i] |= if verdict == Verdict::Whole {
+                            MARK_WHOLE
+                        } else {
+                            MARK_OPENED
+                        };
+                    });
+                    marks
+                },
+            )
+            .reduce(
+                || vec![0u8; nodes.len()],
+                |mut a, b| {
+                    for (x, y) in a.iter_mut().zip(b) {
+                        *x |= y;
+                    }
+                    a
+                },
+            );
+        // the nodes sent: those reached under opened nodes (an opened inner
+        // node's children were all reached by the box that opened it)
+        let sent = |i: usize| marks[i] != 0;
+        let descends = |i: usize| marks[i] & MARK_OPENED != 0 && !nodes[i].leaf;
+        let mut before = vec![0u32; nodes.len() + 1];
+        let mut i = 0;
+        while i < nodes.len() {
+            let next = if descends(i) {
+                i + 1
+            } else {
+                nodes[i].next as usize
+            };
+            let counted = before[i] + sent(i) as u32;
+            before[i + 1..=next].fill(counted);
+            i = next;
+        }
+        let n_sent = before[nodes.len()] as usize;
+        let mut words = vec![n_sent as f64, 0.0];
+        words.reserve(n_sent * node_words(D));
+        let mut particles = Vec::new();
+        let mut i = 0;
+        while i < nodes.len() {
+            let node = &nodes[i];
+            let next = if descends(i) {
+                i + 1
+            } else {
+                node.next as usize
+            };
+            if sent(i) {
+                words.extend_from_slice(&node.com);
+                words.push(node.mass);
+                for a in 0..D {
+                    for b in a..D {
+                        words.push(node.quad[a][b]);
+                    }
+                }
+                words.push(node.b_max);
+                words.push(before[node.next as usize] as f64);
+                let members = if marks[i] & MARK_OPENED == 0 {
+                    -1.0
+                } else if node.leaf {
+                    for s in node.start as usize..(node.start + node.count) as usize {
+                        particles.extend_from_slice(&self.pos[s]);
+                        particles.push(self.mass[s]);
+                    }
+                    node.count as f64
+                } else {
+                    0.0
+                };
+                words.push(members);
+            }
+            i = next;
+        }
+        words[1] = (particles.len() / (D + 1)) as f64;
+        words.extend_from_slice(&particles);
+        words
+    }
+
+    /// Appends the essential trees in `recv` (`sizes[r]` words from rank r,
+    /// as [`Self::essential_tree`] wrote them) to the forest, in rank order.
+    fn import(&mut self, recv: &[f64], sizes: &[usize]) {
+        let forest = &mut self.remote;
+        let nw = node_words(D);
+        let mut at = 0;
+        for &size in sizes {
+            let message = &recv[at..at + size];
+            at += size;
+            if message.is_empty() {
+                continue;
+            }
+            let (n_nodes, n_particles) = (message[0] as usize, message[1] as usize);
+            let (node_base, mut slot) = (forest.nodes.len() as u32, forest.pos.len() as u32);
+            for w in message[2..2 + n_nodes * nw].chunks_exact(nw) {
+                let com: Vector<D> = std::array::from_fn(|k| w[k]);
+                let mut quad = [[0.0; D]; D];
+                let mut c = D + 1;
+                for a in 0..D {
+                    for b in a..D {
+                        (quad[a][b], quad[b][a]) = (w[c], w[c]);
+                        c += 1;
+                    }
+                }
+                let (b_max, next, members) = (w[c], w[c + 1] as u32, w[c + 2]);
+                let count = members.max(0.0) as u32;
+                forest.nodes.push(Node {
+                    com,
+                    mass: w[D],
+                    quad,
+                    b_max,
+                    lo: com,
+                    hi: com,
+                    start: slot,
+                    count,
+                    next: node_base + next,
+                    leaf: members != 0.0,
+                    whole: members < 0.0,
+                });
+                slot += count;
+            }
+            let start = 2 + n_nodes * nw;
+            for w in message[start..start + n_particles * (D + 1)].chunks_exact(D + 1) {
+                forest.pos.push(std::array::from_fn(|k| w[k]));
+                forest.mass.push(w[D]);
+            }
+        }
     }
 }
 
@@ -656,6 +1057,8 @@ struct Interactions {
     columns: Vec<Vec<f64>>,
     /// the opened leaves as runs of slots `start..end`
     runs: Vec<(u32, u32)>,
+    /// the same in the other ranks' essential trees (slots of [`Forest::pos`])
+    remote_runs: Vec<(u32, u32)>,
 }
 
 impl Interactions {
@@ -666,6 +1069,7 @@ impl Interactions {
             c.clear();
         }
         self.runs.clear();
+        self.remote_runs.clear();
     }
 
     fn accept<const D: usize>(&mut self, node: &Node<D>) {
@@ -681,10 +1085,20 @@ impl Interactions {
     }
 
     fn open(&mut self, start: u32, count: u32) {
-        match self.runs.last_mut() {
-            Some(last) if last.1 == start => last.1 += count,
-            _ => self.runs.push((start, start + count)),
-        }
+        push_run(&mut self.runs, start, count);
+    }
+
+    fn open_remote(&mut self, start: u32, count: u32) {
+        push_run(&mut self.remote_runs, start, count);
+    }
+}
+
+/// Appends the slots `start..start + count` to `runs`, merged with the last
+/// run where they follow it.
+fn push_run(runs: &mut Vec<(u32, u32)>, start: u32, count: u32) {
+    match runs.last_mut() {
+        Some(last) if last.1 == start => last.1 += count,
+        _ => runs.push((start, start + count)),
     }
 }
 
@@ -929,6 +1343,115 @@ mod tests {
                 assert_eq!(some[i], one[i]);
             } else {
                 assert_eq!(some[i], ([0.0; 3], 0.0));
+            }
+        }
+    }
+
+    /// The field on n Plummer particles split between `ranks` slabs in x
+    /// (one left empty), each slab's tree walked with the others' essential
+    /// trees as [`Tree::share`] exchanges them: the field in the original
+    /// order, and for each slab, the particles it was sent and the others hold.
+    #[allow(clippy::type_complexity)]
+    fn field_by_essential_trees(
+        pos: &[Vector<3>],
+        mass: &[f64],
+        ranks: usize,
+        criterion: Criterion,
+        previous: &[Vector<3>],
+    ) -> (Vec<(Vector<3>, f64)>, Vec<(usize, usize)>) {
+        let eps = 0.01;
+        let support = SPLINE_SUPPORT_PER_SOFTENING * eps;
+        // slab r holds x in [r, r + 1) of `ranks` slabs over [-1.5, 1.5); the last is empty
+        let slab = |x: &Vector<3>| {
+            (((x[0] + 1.5) / 3.0 * (ranks - 1) as f64).floor().max(0.0) as usize).min(ranks - 2)
+        };
+        let members: Vec<Vec<usize>> = (0..ranks)
+            .map(|r| {
+                (0..pos.len())
+                    .filter(|&i| slab(&pos[i]) == r && r + 1 < ranks)
+                    .collect()
+            })
+            .collect();
+        let trees: Vec<Tree<3>> = members
+            .iter()
+            .map(|m| {
+                let mut t = Tree::default();
+                let p: Vec<_> = m.iter().map(|&i| pos[i]).collect();
+                let w: Vec<_> = m.iter().map(|&i| mass[i]).collect();
+                t.build(&p, &w);
+                t
+            })
+            .collect();
+        let prev: Vec<Vec<Vector<3>>> = members
+            .iter()
+            .map(|m| m.iter().map(|&i| previous[i]).collect())
+            .collect();
+        let opening = |r: usize| match criterion {
+            Criterion::Geometric(theta) => Opening::Geometric(theta),
+            Criterion::Relative(alpha, theta) => Opening::Relative {
+                alpha,
+                previous: &prev[r],
+                theta,
+            },
+        };
+        let mut out = vec![([0.0; 3], 0.0); pos.len()];
+        let mut received = vec![];
+        for (r, m) in members.iter().enumerate() {
+            let boxes = trees[r].export_boxes(opening(r), None);
+            let sent: Vec<Vec<f64>> = (0..ranks)
+                .map(|q| {
+                    if q == r {
+                        vec![]
+                    } else {
+                        trees[q].essential_tree(&boxes, opening(q), 1.0, support)
+                    }
+                })
+                .collect();
+            let sizes: Vec<usize> = sent.iter().map(Vec::len).collect();
+            let mut tree = Tree::default();
+            let p: Vec<_> = m.iter().map(|&i| pos[i]).collect();
+            let w: Vec<_> = m.iter().map(|&i| mass[i]).collect();
+            tree.build(&p, &w);
+            tree.import(&sent.concat(), &sizes);
+            received.push((tree.remote.pos.len(), pos.len() - m.len()));
+            tree.walk(1.0, eps, opening(r), None);
+            tree.for_each_result(None, |k, a, phi| out[m[k]] = (*a, phi));
+        }
+        (out, received)
+    }
+
+    #[test]
+    fn essential_trees_give_each_rank_the_whole_field_to_the_tree_accuracy() {
+        let (pos, mass) = plummer(4000, 5);
+        let exact = direct_sum(&pos, &mass, 1.0, 0.01);
+        let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
+        let defaults = crate::sim::Config::default().gravity;
+        let error = |got: &[(Vector<3>, f64)]| {
+            let err: Vec<f64> = (0..got.len())
+                .map(|i| {
+                    let d = sub(&got[i].0, &exact[i].0);
+                    (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
+                })
+                .collect();
+            percentile(err, 0.99)
+        };
+        for criterion in [
+            Criterion::Geometric(defaults.opening_angle),
+            Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
+        ] {
+            let (one, _) = field_by_essential_trees(&pos, &mass, 2, criterion, &previous);
+            let serial = error(&one);
+            for ranks in [3, 5] {
+                let (got, received) =
+                    field_by_essential_trees(&pos, &mass, ranks, criterion, &previous);
+                let p99 = error(&got);
+                // the force accuracy (the trees differ, and so do their errors)
+                assert!(p99 < 1e-3, "{ranks} ranks: {p99:e} (one tree {serial:e})");
+                // only what is needed crosses (at 4000 particles, 40-80% of the others')
+                for (r, &(got, others)) in received.iter().enumerate().take(ranks - 1) {
+                    assert!(got > 0 && got < others, "slab {r} got {got} of {others}");
+                }
+                assert_eq!(received[ranks - 1].0, 0, "the empty slab asks for nothing");
             }
         }
     }

@@ -315,14 +315,9 @@ fn take_own_share<const D: usize>(
 
 /// Refuses self-gravity and external potentials where they cannot run: in
 /// fewer than 3 dimensions (a plane or a line of point masses with 3-D
-/// gravity is not a problem anyone means), with a periodic axis (that needs
-/// Ewald summation or a particle mesh), and on more than one MPI rank (the
-/// tree is not distributed yet).
-fn check_gravity<const D: usize>(
-    config: &Config,
-    sim_box: &SimBox<D>,
-    comm: &dyn Comm,
-) -> Result<()> {
+/// gravity is not a problem anyone means), and with a periodic axis (that
+/// needs Ewald summation or a particle mesh).
+fn check_gravity<const D: usize>(config: &Config, sim_box: &SimBox<D>) -> Result<()> {
     let (gravity, external) = (config.gravity.enabled, config.external.is_on());
     if !(gravity || external) {
         return Ok(());
@@ -342,12 +337,6 @@ fn check_gravity<const D: usize>(
             return Err(Error::invalid(format!(
                 "self-gravity needs a box with no periodic axis, but axis {k} is periodic \
                  (periodic gravity, Ewald or a particle mesh, is not implemented)"
-            )));
-        }
-        if comm.size() > 1 {
-            return Err(Error::invalid(format!(
-                "self-gravity runs on one MPI rank only (the tree is not distributed yet); got {} ranks",
-                comm.size()
             )));
         }
     }
@@ -371,7 +360,7 @@ impl<const D: usize> Simulation<D> {
         }
         ic.validate()?;
         let b = ic.sim_box;
-        check_gravity::<D>(&config, &b, comm.as_ref())?;
+        check_gravity::<D>(&config, &b)?;
         let mut parts = ic.into_particles(config.smoothing.eta);
         let domain = take_own_share(&mut parts, &b, comm.as_ref());
         let n = parts.n_owned;
@@ -743,7 +732,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Self-gravity for the active particles, before the hydrodynamic pass
     /// overwrites their accelerations: the tree over every owned particle,
-    /// walked with the relative criterion against each particle's last
+    /// with the other ranks' essential trees (`Tree::share`), walked with the relative criterion against each particle's last
     /// acceleration (`crate::gravity::Opening`). [`Self::add_gravity`] adds
     /// the result after the hydrodynamic pass.
     fn walk_gravity(&mut self) {
@@ -766,10 +755,20 @@ impl<const D: usize> Simulation<D> {
             &mut self.tree,
             (!self.all_active).then_some(&self.is_active[..]),
         );
-        self.pool.install(|| {
-            tree.build(&p.position[..n], &p.mass[..n]);
-            tree.walk(gravity.g, gravity.softening, opening, wanted);
-        });
+        let (g, softening) = (gravity.g, gravity.softening);
+        self.pool
+            .install(|| tree.build(&p.position[..n], &p.mass[..n]));
+        // MPI is called from this thread only (the tree's own work runs on the pool)
+        tree.share(
+            self.comm.as_ref(),
+            &self.pool,
+            g,
+            softening,
+            opening,
+            wanted,
+        );
+        self.pool
+            .install(|| tree.walk(g, softening, opening, wanted));
     }
 
     /// Adds self-gravity (from [`Self::walk_gravity`]) and the external
