@@ -7,7 +7,8 @@
 //! list (the nodes it accepts, the leaves it opens), which every particle of
 //! the group then sums in the list's order. Each particle's sum is thus a
 //! fixed sequence of operations, whatever the threads: the same bits on any
-//! thread count.
+//! thread count. The accepted nodes are summed in single precision about the
+//! group's centre ([`multipoles`]); the opened leaves in double.
 //!
 //! **Opening criterion.** A node of centre of mass c, whose particles lie
 //! within b_max of c, is accepted for a whole group when its distance from
@@ -519,7 +520,8 @@ impl<const D: usize> Tree<D> {
         opening: Opening<'_, D>,
         list: &mut Interactions,
     ) {
-        list.clear(D);
+        let centre: Vector<D> = std::array::from_fn(|k| 0.5 * (group.lo[k] + group.hi[k]));
+        list.clear(&centre);
         let members = &self.order[group.start as usize..(group.start + group.count) as usize];
         let a_min = match opening {
             Opening::Geometric(_) => 0.0,
@@ -553,6 +555,7 @@ impl<const D: usize> Tree<D> {
                 Verdict::Opened => {}
             }
         });
+        list.finish(D);
     }
 
     /// (acceleration, potential) per unit G at slot s from a group's list.
@@ -561,33 +564,17 @@ impl<const D: usize> Tree<D> {
         let x = self.pos[s];
         let mut acc = [0.0; D];
         let mut phi = 0.0;
-        // the accepted nodes: φ = -M/r - ½ rᵀQr / r⁵, a = -∇φ
-        let com = &list.columns[..D];
-        let mass = &list.columns[D];
-        let quad = &list.columns[D + 1..];
-        for c in 0..mass.len() {
-            let mut r = [0.0; D];
-            for k in 0..D {
-                r[k] = x[k] - com[k][c];
-            }
-            let r2 = dot(&r, &r);
-            let inv_r2 = 1.0 / r2;
-            let inv_r = inv_r2.sqrt();
-            let inv_r3 = inv_r * inv_r2;
-            let inv_r5 = inv_r3 * inv_r2;
-            let mut qr = [0.0; D];
-            for a in 0..D {
-                for b in 0..D {
-                    qr[a] += quad[symmetric_index::<D>(a, b)][c] * r[b];
-                }
-            }
-            let rqr = dot(&r, &qr);
-            phi -= mass[c] * inv_r + 0.5 * rqr * inv_r5;
-            let radial = mass[c] * inv_r3 + 2.5 * rqr * inv_r5 * inv_r2;
-            for k in 0..D {
-                acc[k] += qr[k] * inv_r5 - radial * r[k];
-            }
+        // the accepted nodes: φ = -M/r - ½ rᵀQr / r⁵, a = -∇φ, in single
+        // precision about the group's centre
+        let mut rel = [0.0f32; D];
+        for k in 0..D {
+            rel[k] = (x[k] - list.origin[k]) as f32;
         }
+        let (far, far_phi) = multipoles(&rel, &list.columns);
+        for k in 0..D {
+            acc[k] += far[k];
+        }
+        phi += far_phi;
         // the opened leaves, this rank's and the other ranks'
         add_particles(
             &x, s, &self.pos, &self.mass, &list.runs, support, &mut acc, &mut phi,
@@ -606,6 +593,172 @@ impl<const D: usize> Tree<D> {
         );
         (acc, phi)
     }
+}
+
+/// Accepted nodes summed at once: the single-precision lanes of one SSE register.
+const LANES: usize = 4;
+
+/// The padding nodes' coordinates: far enough that their terms vanish, near
+/// enough that r² stays finite in single precision.
+const FAR_AWAY: f32 = 1e15;
+
+/// Accepted nodes per single-precision partial sum: each partial sum is
+/// added to the double-precision total after this many, which bounds the
+/// rounding of the single-precision sums.
+const NODES_PER_PARTIAL_SUM: usize = 64;
+
+/// (acceleration, potential) per unit G at `x` (relative to the list's
+/// origin) from the accepted nodes of `columns` ([`Interactions`]): the
+/// monopole and quadrupole terms φ = −M/r − ½ rᵀQr/r⁵, a = −∇φ, in single
+/// precision (the coordinates are relative to the group's centre, so r
+/// keeps its relative precision), in partial sums of
+/// [`NODES_PER_PARTIAL_SUM`] nodes added in double precision. Each step
+/// is IEEE arithmetic (no approximate reciprocal), so the bits are the same
+/// on every x86-64 machine.
+#[inline]
+fn multipoles<const D: usize>(x: &[f32; D], columns: &[Vec<f32>]) -> (Vector<D>, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if D == 3 {
+        let (a, phi) = multipoles_sse([x[0], x[1], x[2]], columns);
+        return (std::array::from_fn(|k| a[k]), phi);
+    }
+    multipoles_scalar(x, columns)
+}
+
+/// [`multipoles`] one node at a time (any D, any machine).
+fn multipoles_scalar<const D: usize>(x: &[f32; D], columns: &[Vec<f32>]) -> (Vector<D>, f64) {
+    let (com, mass, quad) = (&columns[..D], &columns[D], &columns[D + 1..]);
+    let (mut acc, mut phi) = ([0.0f64; D], 0.0f64);
+    for chunk in (0..mass.len()).step_by(NODES_PER_PARTIAL_SUM) {
+        let (mut part, mut part_phi) = ([0.0f32; D], 0.0f32);
+        for c in chunk..(chunk + NODES_PER_PARTIAL_SUM).min(mass.len()) {
+            let mut r = [0.0f32; D];
+            for k in 0..D {
+                r[k] = x[k] - com[k][c];
+            }
+            let r2: f32 = r.iter().map(|v| v * v).sum();
+            let inv_r2 = 1.0 / r2;
+            let inv_r = inv_r2.sqrt();
+            let inv_r3 = inv_r * inv_r2;
+            let inv_r5 = inv_r3 * inv_r2;
+            let mut qr = [0.0f32; D];
+            for a in 0..D {
+                for b in 0..D {
+                    qr[a] += quad[symmetric_index::<D>(a, b)][c] * r[b];
+                }
+            }
+            let rqr: f32 = (0..D).map(|k| r[k] * qr[k]).sum();
+            part_phi -= mass[c] * inv_r + 0.5 * rqr * inv_r5;
+            let radial = mass[c] * inv_r3 + 2.5 * rqr * inv_r5 * inv_r2;
+            for k in 0..D {
+                part[k] += qr[k] * inv_r5 - radial * r[k];
+            }
+        }
+        for k in 0..D {
+            acc[k] += part[k] as f64;
+        }
+        phi += part_phi as f64;
+    }
+    (acc, phi)
+}
+
+/// [`multipoles`] in 3-D, [`LANES`] nodes at a time in SSE registers (part
+/// of every x86-64 processor: the portable build has them).
+#[cfg(target_arch = "x86_64")]
+fn multipoles_sse(x: [f32; 3], columns: &[Vec<f32>]) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let n = columns[3].len();
+    debug_assert!(columns.len() == 10 && n.is_multiple_of(LANES));
+    debug_assert!(columns.iter().all(|c| c.len() == n));
+    let lanes = |v: __m128| -> f64 {
+        let mut t = [0.0f32; LANES];
+        // SAFETY: `t` holds LANES floats
+        unsafe { _mm_storeu_ps(t.as_mut_ptr(), v) };
+        t.iter().map(|&a| a as f64).sum()
+    };
+    let (mut acc, mut phi) = ([0.0f64; 3], 0.0f64);
+    // SAFETY: SSE is part of x86-64; every load reads LANES floats at an
+    // index i < n with n a multiple of LANES, within each column
+    unsafe {
+        let columns: [*const f32; 10] = std::array::from_fn(|k| columns[k].as_ptr());
+        let load = |k: usize, i: usize| _mm_loadu_ps(columns[k].add(i));
+        let (xx, xy, xz) = (_mm_set1_ps(x[0]), _mm_set1_ps(x[1]), _mm_set1_ps(x[2]));
+        let (one, half, five_halves) = (_mm_set1_ps(1.0), _mm_set1_ps(0.5), _mm_set1_ps(2.5));
+        let mut start = 0;
+        while start < n {
+            let end = (start + NODES_PER_PARTIAL_SUM).min(n);
+            let (mut ax, mut ay, mut az, mut ph) = (
+                _mm_setzero_ps(),
+                _mm_setzero_ps(),
+                _mm_setzero_ps(),
+                _mm_setzero_ps(),
+            );
+            let mut i = start;
+            while i < end {
+                let rx = _mm_sub_ps(xx, load(0, i));
+                let ry = _mm_sub_ps(xy, load(1, i));
+                let rz = _mm_sub_ps(xz, load(2, i));
+                let r2 = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(rx, rx), _mm_mul_ps(ry, ry)),
+                    _mm_mul_ps(rz, rz),
+                );
+                let inv_r2 = _mm_div_ps(one, r2);
+                let inv_r = _mm_sqrt_ps(inv_r2);
+                let inv_r3 = _mm_mul_ps(inv_r, inv_r2);
+                let inv_r5 = _mm_mul_ps(inv_r3, inv_r2);
+                let m = load(3, i);
+                let (q0, q1, q2) = (load(4, i), load(5, i), load(6, i));
+                let (q3, q4, q5) = (load(7, i), load(8, i), load(9, i));
+                // Q r, with Q's components (xx, xy, xz, yy, yz, zz)
+                let qx = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(q0, rx), _mm_mul_ps(q1, ry)),
+                    _mm_mul_ps(q2, rz),
+                );
+                let qy = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(q1, rx), _mm_mul_ps(q3, ry)),
+                    _mm_mul_ps(q4, rz),
+                );
+                let qz = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(q2, rx), _mm_mul_ps(q4, ry)),
+                    _mm_mul_ps(q5, rz),
+                );
+                let rqr = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(rx, qx), _mm_mul_ps(ry, qy)),
+                    _mm_mul_ps(rz, qz),
+                );
+                ph = _mm_sub_ps(
+                    ph,
+                    _mm_add_ps(
+                        _mm_mul_ps(m, inv_r),
+                        _mm_mul_ps(_mm_mul_ps(half, rqr), inv_r5),
+                    ),
+                );
+                let radial = _mm_add_ps(
+                    _mm_mul_ps(m, inv_r3),
+                    _mm_mul_ps(_mm_mul_ps(five_halves, rqr), _mm_mul_ps(inv_r5, inv_r2)),
+                );
+                ax = _mm_add_ps(
+                    ax,
+                    _mm_sub_ps(_mm_mul_ps(qx, inv_r5), _mm_mul_ps(radial, rx)),
+                );
+                ay = _mm_add_ps(
+                    ay,
+                    _mm_sub_ps(_mm_mul_ps(qy, inv_r5), _mm_mul_ps(radial, ry)),
+                );
+                az = _mm_add_ps(
+                    az,
+                    _mm_sub_ps(_mm_mul_ps(qz, inv_r5), _mm_mul_ps(radial, rz)),
+                );
+                i += LANES;
+            }
+            acc[0] += lanes(ax);
+            acc[1] += lanes(ay);
+            acc[2] += lanes(az);
+            phi += lanes(ph);
+            start = end;
+        }
+    }
+    (acc, phi)
 }
 
 /// Adds to (`acc`, `phi`) per unit G at `x` the particles of `runs` (slots
@@ -1052,9 +1205,13 @@ const fn symmetric_index<const D: usize>(a: usize, b: usize) -> usize {
 /// One group's interaction list, kept per thread between groups.
 #[derive(Default)]
 struct Interactions {
-    /// the accepted nodes by column: D coordinates of the centre of mass,
-    /// the mass, then the D(D+1)/2 quadrupole components
-    columns: Vec<Vec<f64>>,
+    /// the accepted nodes by column, in single precision: D coordinates of
+    /// the centre of mass relative to `origin`, the mass, then the D(D+1)/2
+    /// quadrupole components; padded to a multiple of [`LANES`] with
+    /// massless nodes far away
+    columns: Vec<Vec<f32>>,
+    /// the group's centre, the origin of `columns`' coordinates
+    origin: Vec<f64>,
     /// the opened leaves as runs of slots `start..end`
     runs: Vec<(u32, u32)>,
     /// the same in the other ranks' essential trees (slots of [`Forest::pos`])
@@ -1062,24 +1219,37 @@ struct Interactions {
 }
 
 impl Interactions {
-    fn clear(&mut self, dim: usize) {
+    fn clear(&mut self, origin: &[f64]) {
+        let dim = origin.len();
         self.columns
             .resize_with(dim + 1 + dim * (dim + 1) / 2, Vec::new);
         for c in &mut self.columns {
             c.clear();
         }
+        self.origin.clear();
+        self.origin.extend_from_slice(origin);
         self.runs.clear();
         self.remote_runs.clear();
     }
 
     fn accept<const D: usize>(&mut self, node: &Node<D>) {
         for k in 0..D {
-            self.columns[k].push(node.com[k]);
+            self.columns[k].push((node.com[k] - self.origin[k]) as f32);
         }
-        self.columns[D].push(node.mass);
+        self.columns[D].push(node.mass as f32);
         for a in 0..D {
             for b in a..D {
-                self.columns[D + 1 + symmetric_index::<D>(a, b)].push(node.quad[a][b]);
+                self.columns[D + 1 + symmetric_index::<D>(a, b)].push(node.quad[a][b] as f32);
+            }
+        }
+    }
+
+    /// Pads the accepted nodes to a multiple of [`LANES`]: massless nodes
+    /// at a distance where every term is 0 (and none is a NaN).
+    fn finish(&mut self, dim: usize) {
+        while !self.columns[dim].len().is_multiple_of(LANES) {
+            for (k, c) in self.columns.iter_mut().enumerate() {
+                c.push(if k < dim { FAR_AWAY } else { 0.0 });
             }
         }
     }
@@ -1308,13 +1478,14 @@ mod tests {
             p99s.push(p99);
         }
         // a wider angle or a looser tolerance is less accurate; θ → 0 opens
-        // everything: the direct sum
+        // (almost) everything: the direct sum
         let (wide, _, _) = force_errors(4000, Criterion::Geometric(0.9));
         assert!(percentile(wide, 0.99) > 3.0 * p99s[0]);
         let (loose, _, _) = force_errors(4000, Criterion::Relative(1e-2, 0.3));
         assert!(percentile(loose, 0.99) > 3.0 * p99s[1]);
         let (tight, _, _) = force_errors(4000, Criterion::Geometric(1e-3));
-        assert!(percentile(tight, 1.0) < 1e-12);
+        // (the few nodes accepted even so are summed in single precision)
+        assert!(percentile(tight, 1.0) < 1e-6);
     }
 
     #[test]
