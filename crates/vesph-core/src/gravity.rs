@@ -698,10 +698,14 @@ fn multipoles_sse(x: [f32; 3], columns: &[Vec<f32>]) -> ([f64; 3], f64) {
                 let rx = _mm_sub_ps(xx, load(0, i));
                 let ry = _mm_sub_ps(xy, load(1, i));
                 let rz = _mm_sub_ps(xz, load(2, i));
-                let r2 = _mm_add_ps(
-                    _mm_add_ps(_mm_mul_ps(rx, rx), _mm_mul_ps(ry, ry)),
-                    _mm_mul_ps(rz, rz),
-                );
+                // a · (rx, ry, rz), lane by lane
+                let dot_r = |a: __m128, b: __m128, c: __m128| {
+                    _mm_add_ps(
+                        _mm_add_ps(_mm_mul_ps(a, rx), _mm_mul_ps(b, ry)),
+                        _mm_mul_ps(c, rz),
+                    )
+                };
+                let r2 = dot_r(rx, ry, rz);
                 let inv_r2 = _mm_div_ps(one, r2);
                 let inv_r = _mm_sqrt_ps(inv_r2);
                 let inv_r3 = _mm_mul_ps(inv_r, inv_r2);
@@ -710,22 +714,8 @@ fn multipoles_sse(x: [f32; 3], columns: &[Vec<f32>]) -> ([f64; 3], f64) {
                 let (q0, q1, q2) = (load(4, i), load(5, i), load(6, i));
                 let (q3, q4, q5) = (load(7, i), load(8, i), load(9, i));
                 // Q r, with Q's components (xx, xy, xz, yy, yz, zz)
-                let qx = _mm_add_ps(
-                    _mm_add_ps(_mm_mul_ps(q0, rx), _mm_mul_ps(q1, ry)),
-                    _mm_mul_ps(q2, rz),
-                );
-                let qy = _mm_add_ps(
-                    _mm_add_ps(_mm_mul_ps(q1, rx), _mm_mul_ps(q3, ry)),
-                    _mm_mul_ps(q4, rz),
-                );
-                let qz = _mm_add_ps(
-                    _mm_add_ps(_mm_mul_ps(q2, rx), _mm_mul_ps(q4, ry)),
-                    _mm_mul_ps(q5, rz),
-                );
-                let rqr = _mm_add_ps(
-                    _mm_add_ps(_mm_mul_ps(rx, qx), _mm_mul_ps(ry, qy)),
-                    _mm_mul_ps(rz, qz),
-                );
+                let (qx, qy, qz) = (dot_r(q0, q1, q2), dot_r(q1, q3, q4), dot_r(q2, q4, q5));
+                let rqr = dot_r(qx, qy, qz);
                 ph = _mm_sub_ps(
                     ph,
                     _mm_add_ps(
