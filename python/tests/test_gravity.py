@@ -5,6 +5,7 @@ summation are tested in the engine (crates/vesph-core/src/gravity.rs)."""
 
 import math
 
+import h5py
 import numpy as np
 import pytest
 
@@ -157,6 +158,10 @@ def test_a_resumed_self_gravitating_run_writes_the_same_snapshots(tmp_path):
         assert "PartType0/Potentials" in data
         for k in data + ["Header@Time"]:
             assert np.array_equal(x[k], y[k]), (name, k)
+    # SWIFT's Policy flags say what ran (swiftsimio reads them)
+    with h5py.File(whole / names[-1]) as f:
+        policy = {k: int(v) for k, v in f["Policy"].attrs.items()}
+    assert policy == {"cosmological integration": 0, "hydro": 1, "self gravity": 1, "external gravity": 0}
 
 
 # ---- refusals ------------------------------------------------------------------------------------------

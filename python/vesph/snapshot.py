@@ -254,7 +254,11 @@ def write_snapshot(path, arrays: dict, *, time: float, dim: int, box_lo, box_hi,
         c.attrs["CodeVersion"] = np.bytes_(__version__)
         f.create_group("Cosmology").attrs["Cosmological run"] = np.array([0], dtype=np.int32)
         pol = f.create_group("Policy")
-        for k, v in (("cosmological integration", 0), ("hydro", 1), ("self gravity", 0), ("external gravity", 0)):
+        # what ran, as SWIFT's Policy flags record it (the defaults where `params` is silent)
+        policy = {"cosmological integration": False, "hydro": bool(params.get("hydro.forces", True)),
+                  "self gravity": bool(params.get("gravity.enabled", False)),
+                  "external gravity": str(params.get("external.potential", "none")) != "none"}
+        for k, v in policy.items():
             pol.attrs[k] = np.int32(v)
         f.create_group("RuntimePars").attrs["PeriodicBoundariesOn"] = np.int32(bool(np.all(periodic)))
         f.create_group("SubgridScheme")

@@ -318,10 +318,10 @@ fn take_own_share<const D: usize>(
 /// gravity is not a problem anyone means), and with a periodic axis (that
 /// needs Ewald summation or a particle mesh).
 fn check_gravity<const D: usize>(config: &Config, sim_box: &SimBox<D>) -> Result<()> {
-    let (gravity, external) = (config.gravity.enabled, config.external.is_on());
-    if !(gravity || external) {
+    if !config.has_gravity() {
         return Ok(());
     }
+    let gravity = config.gravity.enabled;
     let what = if gravity {
         "self-gravity"
     } else {
@@ -872,7 +872,7 @@ impl<const D: usize> Simulation<D> {
             dt = dt.min(0.5 * p.thermal_energy[i] / rate);
         }
         let gravity = &self.config.gravity;
-        if gravity.enabled || self.config.external.is_on() {
+        if self.config.has_gravity() {
             // Δt ≤ (2 η ε / |a|)^(1/2) (Springel 2005, eq. 34)
             let a = crate::geometry::dot(&p.acceleration[i], &p.acceleration[i]).sqrt();
             if a > 0.0 {

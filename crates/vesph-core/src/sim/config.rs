@@ -249,13 +249,18 @@ impl Config {
         }
         if auto("conduction.signal") {
             // a pressure gradient is no discontinuity where gravity holds it
-            c.conduction.velocity_signal = c.gravity.enabled || c.external.is_on();
+            c.conduction.velocity_signal = c.has_gravity();
         }
         if dim == 1 && auto("viscosity.balsara") {
             // shear needs two dimensions
             c.viscosity.balsara = false;
         }
         Ok(c)
+    }
+
+    /// Whether any gravity acts: self-gravity or an external potential.
+    pub fn has_gravity(&self) -> bool {
+        self.gravity.enabled || self.external.is_on()
     }
 
     /// Checks every setting against its key's rule, and the rules between keys.
@@ -269,7 +274,7 @@ impl Config {
                 v.alpha_min, v.alpha
             )));
         }
-        if (self.gravity.enabled || self.external.is_on()) && !(self.gravity.softening > 0.0) {
+        if self.has_gravity() && !(self.gravity.softening > 0.0) {
             return Err(Error::invalid(
                 "gravity.softening must be > 0 with self-gravity or an external potential (it sets the softening and the gravitational step criterion)",
             ));
