@@ -898,9 +898,15 @@ impl Acceptance {
     }
 }
 
-/// Particles per export box: the tree nodes of at most this many (whose
-/// parent has more) are the boxes a rank asks the others for.
+/// Particles per export box: the boxes a rank asks the others for are its
+/// tree's nodes of at most max(this, n / [`EXPORT_BOX_SHARE`]) of its n
+/// particles whose parent has more.
 const EXPORT_BOX_SIZE: usize = 256;
+
+/// Above 256 × this many particles, a rank's export boxes grow with its
+/// particles, so that it lists at most 8 × this many however many it holds
+/// (every rank gathers every rank's boxes).
+const EXPORT_BOX_SHARE: usize = 512;
 
 /// Words per export box: lo (D), hi (D), whether a member lacks a positive
 /// finite previous |a|, and the smallest positive one (0: none).
@@ -942,7 +948,8 @@ impl<const D: usize> Tree<D> {
     /// this rank's tree its particles need, a *local essential tree*
     /// (Salmon 1991; Warren & Salmon 1993), and receives theirs, for the next
     /// [`Self::walk`] to use beside the local tree. Each rank asks for its
-    /// export boxes (the nodes of at most [`EXPORT_BOX_SIZE`] particles with
+    /// export boxes (the nodes of at most [`EXPORT_BOX_SIZE`] particles, more
+    /// on a rank of many, with
     /// one to be computed); the others walk their trees against each box with
     /// a test no group inside it can fail where the box passes, and send
     /// every node a box reached: a node every box used whole as its
@@ -985,11 +992,12 @@ impl<const D: usize> Tree<D> {
 
     /// This rank's export boxes (those with a `wanted` member), as words.
     fn export_boxes(&self, opening: Opening<'_, D>, wanted: Option<&[bool]>) -> Vec<f64> {
+        let box_size = EXPORT_BOX_SIZE.max(self.order.len() / EXPORT_BOX_SHARE);
         let mut words = Vec::new();
         let mut i = 0;
         while i < self.nodes.len() {
             let node = &self.nodes[i];
-            if node.count as usize > EXPORT_BOX_SIZE && !node.leaf {
+            if node.count as usize > box_size && !node.leaf {
                 i += 1;
                 continue;
             }
@@ -1579,6 +1587,30 @@ mod tests {
             tree.for_each_result(None, |k, a, phi| out[m[k]] = (*a, phi));
         }
         (out, received)
+    }
+
+    #[test]
+    fn a_rank_lists_export_boxes_that_cover_its_particles_and_stay_few() {
+        for n in [4000, 300_000] {
+            let (pos, mass) = plummer(n, 9);
+            let mut tree = Tree::default();
+            tree.build(&pos, &mass);
+            let words = tree.export_boxes(Opening::Geometric(0.25), None);
+            let boxes: Vec<&[f64]> = words.chunks_exact(box_words(3)).collect();
+            let size = EXPORT_BOX_SIZE.max(n / EXPORT_BOX_SHARE);
+            assert!(
+                boxes.len() >= n / size && boxes.len() <= 8 * EXPORT_BOX_SHARE,
+                "{n}: {}",
+                boxes.len()
+            );
+            // every particle lies in a box (its group's box is inside one)
+            let inside =
+                |x: &Vector<3>, b: &[f64]| (0..3).all(|k| b[k] <= x[k] && x[k] <= b[3 + k]);
+            assert!(pos
+                .iter()
+                .step_by(7)
+                .all(|x| boxes.iter().any(|b| inside(x, b))));
+        }
     }
 
     #[test]
