@@ -904,8 +904,8 @@ impl Acceptance {
 const EXPORT_BOX_SIZE: usize = 256;
 
 /// Above 256 × this many particles, a rank's export boxes grow with its
-/// particles, so that it lists at most 8 × this many however many it holds
-/// (every rank gathers every rank's boxes).
+/// particles, so that their number stops growing (every rank gathers every
+/// rank's boxes): a few times this many, however many particles it holds.
 const EXPORT_BOX_SHARE: usize = 512;
 
 /// Words per export box: lo (D), hi (D), whether a member lacks a positive
