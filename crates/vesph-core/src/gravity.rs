@@ -949,8 +949,7 @@ impl<const D: usize> Tree<D> {
     /// (Salmon 1991; Warren & Salmon 1993), and receives theirs, for the next
     /// [`Self::walk`] to use beside the local tree. Each rank asks for its
     /// export boxes (the nodes of at most [`EXPORT_BOX_SIZE`] particles, more
-    /// on a rank of many, with
-    /// one to be computed); the others walk their trees against each box with
+    /// on a rank of many, with one to be computed); the others walk their trees against each box with
     /// a test no group inside it can fail where the box passes, and send
     /// every node a box reached: a node every box used whole as its
     /// multipole only, an opened leaf with its particles. The walk then

@@ -732,9 +732,10 @@ impl<const D: usize> Simulation<D> {
 
     /// Self-gravity for the active particles, before the hydrodynamic pass
     /// overwrites their accelerations: the tree over every owned particle,
-    /// with the other ranks' essential trees (`Tree::share`), walked with the relative criterion against each particle's last
-    /// acceleration (`crate::gravity::Opening`). [`Self::add_gravity`] adds
-    /// the result after the hydrodynamic pass.
+    /// with the other ranks' essential trees (`Tree::share`), walked with
+    /// the relative criterion against each particle's last acceleration
+    /// (`crate::gravity::Opening`). [`Self::add_gravity`] adds the result
+    /// after the hydrodynamic pass.
     fn walk_gravity(&mut self) {
         let gravity = self.config.gravity;
         if !gravity.enabled {
