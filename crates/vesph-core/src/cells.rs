@@ -106,8 +106,25 @@ pub struct CellGrid<const D: usize> {
     members: Vec<u32>,
     cell_of: Vec<u32>,
     /// the largest support radius among each cell's entries (see `set_supports`)
-    cell_support: Vec<f64>,
-    max_support: f64,
+    supports: CellSupports,
+}
+
+/// The largest support radius among each cell's entries, and among all of
+/// them: what lets a search for the pairs r_ij < max(H_i, H_j) skip the cells
+/// that cannot hold a partner of i. The grid keeps the force pass's (see
+/// [`CellGrid::set_supports`]); a pass at other supports measures its own
+/// ([`CellGrid::measure_supports`]).
+#[derive(Clone, Debug, Default)]
+pub struct CellSupports {
+    per_cell: Vec<f64>,
+    max: f64,
+}
+
+impl CellSupports {
+    /// The largest support radius of any entry.
+    pub fn max(&self) -> f64 {
+        self.max
+    }
 }
 
 impl<const D: usize> Default for CellGrid<D> {
@@ -123,8 +140,7 @@ impl<const D: usize> Default for CellGrid<D> {
             offsets: vec![0, 0],
             members: Vec::new(),
             cell_of: Vec::new(),
-            cell_support: Vec::new(),
-            max_support: 0.0,
+            supports: CellSupports::default(),
         }
     }
 }
@@ -268,17 +284,23 @@ impl<const D: usize> CellGrid<D> {
 impl<const D: usize> CellGrid<D> {
     /// Records each cell's largest support radius, from 1/H of every entry.
     pub fn set_supports(&mut self, inv_support: &[f64]) {
+        let mut supports = std::mem::take(&mut self.supports);
+        self.measure_supports(&mut supports, |j| 1.0 / inv_support[j]);
+        self.supports = supports;
+    }
+
+    /// Measures into `out` each cell's largest support radius, `support_of(j)`
+    /// for entry j (0 for an empty cell).
+    pub fn measure_supports(&self, out: &mut CellSupports, support_of: impl Fn(usize) -> f64) {
         let n = self.len();
-        self.cell_support.clear();
-        self.cell_support.resize(n, 0.0);
-        for c in 0..n {
+        out.per_cell.clear();
+        out.per_cell.extend((0..n).map(|c| {
             let (a, b) = (self.offsets[c], self.offsets[c + 1]);
-            let m = self.members[a..b]
+            self.members[a..b]
                 .iter()
-                .fold(f64::INFINITY, |m, &j| m.min(inv_support[j as usize]));
-            self.cell_support[c] = if m.is_finite() { 1.0 / m } else { 0.0 };
-        }
-        self.max_support = self.cell_support.iter().fold(0.0, |a: f64, &b| a.max(b));
+                .fold(0.0f64, |m, &j| m.max(support_of(j as usize)))
+        }));
+        out.max = out.per_cell.iter().fold(0.0, |a: f64, &b| a.max(b));
     }
 
     /// Calls `visit(j)` for every entry of the cells that can hold a j with
@@ -289,9 +311,23 @@ impl<const D: usize> CellGrid<D> {
         &self,
         x: &Vector<D>,
         own_support: f64,
+        visit: F,
+    ) {
+        self.for_each_pair_candidate_in(&self.supports, x, own_support, visit);
+    }
+
+    /// As [`Self::for_each_pair_candidate`], with the cells' supports `supports`
+    /// (from [`Self::measure_supports`]) in place of the grid's own. The
+    /// entries come in the order [`Self::for_each_candidate`] gives them.
+    #[inline]
+    pub fn for_each_pair_candidate_in<F: FnMut(usize)>(
+        &self,
+        supports: &CellSupports,
+        x: &Vector<D>,
+        own_support: f64,
         mut visit: F,
     ) {
-        self.for_each_pair_candidate_run(x, own_support, |a, b| {
+        self.pair_candidate_runs(supports, x, own_support, |a, b| {
             for &j in &self.members[a..b] {
                 visit(j as usize);
             }
@@ -305,13 +341,25 @@ impl<const D: usize> CellGrid<D> {
         &self,
         x: &Vector<D>,
         own_support: f64,
+        run: F,
+    ) {
+        self.pair_candidate_runs(&self.supports, x, own_support, run);
+    }
+
+    #[inline(always)]
+    fn pair_candidate_runs<F: FnMut(usize, usize)>(
+        &self,
+        supports: &CellSupports,
+        x: &Vector<D>,
+        own_support: f64,
         mut run: F,
     ) {
-        if self.max_support <= 1.25 * own_support {
+        let max_support = supports.max;
+        if max_support <= 1.25 * own_support {
             // nearly uniform supports: the whole cube is cheaper than pruning cell by cell
-            return self.for_each_candidate_run(x, self.max_support.max(own_support), run);
+            return self.for_each_candidate_run(x, max_support.max(own_support), run);
         }
-        let radius = own_support.max(self.max_support);
+        let radius = own_support.max(max_support);
         let (first, last) = self.span(x, radius);
         self.for_each_row(&first, &last, |row, c| {
             // squared distance from x to the cell's box, over axes 1..D
@@ -321,7 +369,7 @@ impl<const D: usize> CellGrid<D> {
             }
             for c0 in first[0]..=last[0] {
                 let cell = row + c0;
-                let reach = own_support.max(self.cell_support[cell]);
+                let reach = own_support.max(supports.per_cell[cell]);
                 let g = self.axis_gap(x[0], c0, 0);
                 if g * g + rest < reach * reach {
                     run(self.offsets[cell], self.offsets[cell + 1]);
@@ -542,8 +590,8 @@ impl<const D: usize> CellGrid<D> {
         mut run: F,
     ) {
         let c = self.coords(cell);
-        let radius = own_support.max(self.max_support);
-        let uniform = self.max_support <= 1.25 * own_support;
+        let radius = own_support.max(self.supports.max);
+        let uniform = self.supports.max <= 1.25 * own_support;
         // the box of cells around x that the radius can reach, within `reach` of `cell`
         let (mut lo, mut hi) = ([0usize; D], [0usize; D]);
         for k in 0..D {
@@ -577,7 +625,7 @@ impl<const D: usize> CellGrid<D> {
                     } else {
                         for c0 in start0..=hi[0] {
                             let cell = row + c0;
-                            let reach = own_support.max(self.cell_support[cell]);
+                            let reach = own_support.max(self.supports.per_cell[cell]);
                             let g = self.axis_gap(x[0], c0, 0);
                             if g * g + rest < reach * reach {
                                 run(self.offsets[cell], self.offsets[cell + 1]);
@@ -594,7 +642,7 @@ impl<const D: usize> CellGrid<D> {
 
     /// The largest support radius recorded by `set_supports`.
     pub fn max_support(&self) -> f64 {
-        self.max_support
+        self.supports.max
     }
 
     /// The cells' edge length.

@@ -5,7 +5,7 @@ mod common;
 use std::collections::BTreeSet;
 
 use common::Rng;
-use vesph_core::cells::{CellFrame, CellGrid};
+use vesph_core::cells::{CellFrame, CellGrid, CellSupports};
 use vesph_core::geometry::SimBox;
 use vesph_core::ghosts::GhostLayer;
 use vesph_core::particles::Particles;
@@ -143,4 +143,69 @@ fn neighbour_search_finds_several_images_when_the_radius_exceeds_the_box() {
     // a thin periodic slab: the radius is larger than the box along y
     check::<2>(150, [1.0, 0.08], [true, true], 0.15, 6);
     check::<3>(120, [0.9, 0.1, 0.1], [true, true, true], 0.12, 7);
+}
+
+/// A clustered cloud (density ∝ 1/r², like a collapsing sphere's core) with
+/// supports that grow outwards: the pair search r < max(H_i, H_j) that skips
+/// the cells beyond both supports (`for_each_pair_candidate_in`, as the
+/// kernel matrix of pa and volume uses it) finds exactly the pairs of brute
+/// force, in the order of the whole cube's search, and visits far fewer
+/// candidates than the cube of the largest support.
+#[test]
+fn the_pruned_pair_search_of_a_clustered_cloud_keeps_every_pair_in_order() {
+    let mut rng = Rng(11);
+    let n = 3000;
+    let mut pos = Vec::with_capacity(n);
+    while pos.len() < n {
+        let x: [f64; 3] = std::array::from_fn(|_| 2.0 * rng.next_f64() - 1.0);
+        let r2: f64 = x.iter().map(|a| a * a).sum();
+        if r2 < 1.0 && r2 > 0.0 {
+            // radius uniform in [0, 1): density ∝ 1/r²
+            let s = rng.next_f64() / r2.sqrt();
+            pos.push(x.map(|a| a * s));
+        }
+    }
+    let support: Vec<f64> = pos
+        .iter()
+        .map(|x| 0.02 + 0.25 * x.iter().map(|a| a * a).sum::<f64>().sqrt())
+        .collect();
+    let max_support = support.iter().fold(0.0f64, |a, &b| a.max(b));
+    let ids: Vec<u64> = (0..n as u64).collect();
+    let mut grid = CellGrid::<3>::default();
+    grid.build(&pos, &ids, CellFrame::around(&pos, 0.5 * max_support));
+    let mut supports = CellSupports::default();
+    grid.measure_supports(&mut supports, |j| support[j]);
+    assert_eq!(supports.max(), max_support);
+    let pairs = |i: usize, j: usize| {
+        let r2: f64 = (0..3).map(|k| (pos[i][k] - pos[j][k]).powi(2)).sum();
+        j != i && r2 < support[i].max(support[j]).powi(2)
+    };
+    let (mut pruned_visits, mut cube_visits) = (0usize, 0usize);
+    for i in 0..n {
+        let (mut pruned, mut cube) = (Vec::new(), Vec::new());
+        grid.for_each_pair_candidate_in(&supports, &pos[i], support[i], |j| {
+            pruned_visits += 1;
+            if pairs(i, j) {
+                pruned.push(j);
+            }
+        });
+        grid.for_each_candidate(&pos[i], max_support, |j| {
+            cube_visits += 1;
+            if pairs(i, j) {
+                cube.push(j);
+            }
+        });
+        assert_eq!(
+            pruned, cube,
+            "particle {i}: the pairs or their order differ"
+        );
+        let brute: Vec<usize> = (0..n).filter(|&j| pairs(i, j)).collect();
+        let mut sorted = pruned.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, brute, "particle {i}: a pair is missing or extra");
+    }
+    assert!(
+        2 * pruned_visits < cube_visits,
+        "pruning skipped too little: {pruned_visits} visits against the cube's {cube_visits}"
+    );
 }

@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use crate::cells::CellGrid;
+use crate::cells::{CellGrid, CellSupports};
 use crate::error::{Error, Result};
 use crate::geometry::{cross, dot, sub};
 use crate::ghosts::GhostLayer;
@@ -46,22 +46,27 @@ pub struct SparseRows {
     /// n_i = Σ_j W(r_ij, h_i), self included: the number density at h_i
     pub number_density: Vec<f64>,
     counts: Vec<u32>,
+    /// each cell's largest support at this step's h, for the neighbour search
+    supports: CellSupports,
 }
 
 /// Calls `f(j, r_ij²)` for every neighbour j ≠ i of entry i in the matrix:
-/// r_ij < max(H_i, H_j), the candidates searched within max(`search`, H_i).
+/// r_ij < max(H_i, H_j), among the candidates of the cells that `supports`
+/// (every cell's largest H) says can hold one. In a clustered distribution
+/// most cells lie beyond both supports, and skipping them changes no bit:
+/// the neighbours come in the cells' order either way.
 #[inline(always)]
 fn for_each_neighbour<const D: usize>(
     p: &Particles<D>,
     grid: &CellGrid<D>,
+    supports: &CellSupports,
     gamma_k: f64,
-    search: f64,
     i: usize,
     mut f: impl FnMut(usize, f64),
 ) {
     let xi = p.position[i];
     let hs = gamma_k * p.h[i];
-    grid.for_each_candidate(&xi, search.max(hs), |j| {
+    grid.for_each_pair_candidate_in(supports, &xi, hs, |j| {
         if j == i {
             return;
         }
@@ -77,7 +82,7 @@ fn for_each_neighbour<const D: usize>(
 impl SparseRows {
     /// Builds the rows of every owned particle, then of the entries `extra`:
     /// pairs with r < max(H_i, H_j).
-    pub fn build<const D: usize>(&mut self, pass: &VolumePass<'_, D>, search: f64, extra: &[u32]) {
+    pub fn build<const D: usize>(&mut self, pass: &VolumePass<'_, D>, extra: &[u32]) {
         let p = &*pass.parts;
         let (k, grid) = (pass.kernel, pass.grid);
         let owned = p.n_owned;
@@ -90,13 +95,15 @@ impl SparseRows {
             }
         };
         let gamma_k = k.support_ratio();
+        grid.measure_supports(&mut self.supports, |j| gamma_k * p.h[j]);
+        let supports = &self.supports;
         // the counting pass and the filling pass visit a row's neighbours
         // through one predicate (`for_each_neighbour`), so they find the same entries
         self.counts.resize(n, 0);
         self.counts.par_iter_mut().enumerate().for_each(|(r, c)| {
             // distances only: the kernel is evaluated once, in the filling pass
             let mut m = 0;
-            for_each_neighbour(p, grid, gamma_k, search, entry(r), |_, _| m += 1);
+            for_each_neighbour(p, grid, supports, gamma_k, entry(r), |_, _| m += 1);
             *c = m;
         });
         self.offsets.clear();
@@ -127,7 +134,7 @@ impl SparseRows {
                 let (mut at, end) = (offsets[r], offsets[r + 1]);
                 let hi = p.h[i];
                 let mut n_i = k.w(0.0, hi);
-                for_each_neighbour(p, grid, gamma_k, search, i, |j, r2| {
+                for_each_neighbour(p, grid, supports, gamma_k, i, |j, r2| {
                     let dist = r2.sqrt();
                     let (wi, dwi) = k.w_dw(dist, hi);
                     let a = 0.5 * (wi + k.w(dist, p.h[j]));

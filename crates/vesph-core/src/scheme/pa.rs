@@ -472,7 +472,7 @@ impl PressurePower {
         report.h_iterations = h_iterations;
         report.max_support = max_support;
         pass.ghosts.refresh(pass.parts);
-        self.rows.build(pass, max_support, &[]);
+        self.rows.build(pass, &[]);
         let n = pass.parts.n_owned;
         if mode == Mode::Iterate {
             if self.started {

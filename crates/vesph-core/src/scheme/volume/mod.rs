@@ -314,9 +314,9 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
                 // the ghost layer is rebuilt to `self.depth` (just set) and the volumes solved again
                 return Err(Error::ghosts_too_shallow());
             }
-            self.rows.build(pass, max_support, self.colours.shared());
+            self.rows.build(pass, self.colours.shared());
         } else {
-            self.rows.build(pass, max_support, &[]);
+            self.rows.build(pass, &[]);
         }
         let (sweeps, (residual, worst)) = match self.s.solver {
             VolumeSolver::Sor { omega } => {
