@@ -1056,14 +1056,13 @@ impl<const D: usize> Tree<D> {
                     // every group in the box passes both tests where the box does:
                     // the geometric one (a group lacking |a|), the relative one at
                     // the box's smallest |a| (the others)
-                    let mut tests = Vec::with_capacity(2);
-                    if lacking || smallest == 0.0 {
-                        tests.push(Acceptance::new(opening, g, support, 0.0));
-                    }
-                    if smallest > 0.0 {
-                        tests.push(Acceptance::new(opening, g, support, smallest));
-                    }
-                    let accepts = |node: &Node<D>| tests.iter().all(|t| t.accepts(node, &lo, &hi));
+                    let geometric = (lacking || smallest == 0.0)
+                        .then(|| Acceptance::new(opening, g, support, 0.0));
+                    let relative =
+                        (smallest > 0.0).then(|| Acceptance::new(opening, g, support, smallest));
+                    let tests = [geometric, relative];
+                    let accepts =
+                        |node: &Node<D>| tests.iter().flatten().all(|t| t.accepts(node, &lo, &hi));
                     walk_nodes(nodes, accepts, |i, _, verdict| {
                         marks[i] |= if verdict == Verdict::Whole {
                             MARK_WHOLE
