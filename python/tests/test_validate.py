@@ -129,3 +129,17 @@ def test_an_order_threshold_holds_the_order_from_the_coarsest_resolution_to_the_
     assert not th.check(V.check_value(th, recs[-1], recs[1:2]))   # one resolution has no order
     recs[-1]["metrics"]["e"] = 0.04
     assert not th.check(V.check_value(th, recs[-1], recs))        # order 0.5
+
+
+def test_the_evrard_convergence_case_runs_only_when_named():
+    """Evrard at 10^5 takes longer than the full suite's two hours: neither the whole suite nor
+    "evrard" runs it, its key does, and it asks every default scheme to converge."""
+    keys = lambda names: [c.key for c in V.selected_cases(names)]
+    assert "evrard-3d-convergence" not in keys(None)
+    assert "evrard-3d" in keys(["evrard"]) and "evrard-3d-convergence" not in keys(["evrard"])
+    assert keys(["evrard-3d-convergence"]) == ["evrard-3d-convergence"]
+    c = case("evrard-3d-convergence")
+    assert c.full == (27, 58)
+    orders = {th.metric: th for th in c.thresholds}
+    assert set(orders) == {V.ORDER + q for q in ("l1_rho", "l1_v", "l1_u")}
+    assert all(th.full_only and th.value >= 0.5 and th.schemes == V.DEFAULT_SCHEMES for th in orders.values())

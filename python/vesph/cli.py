@@ -288,7 +288,7 @@ def main(argv=None) -> int:
                    "ssph,disph,pa:0.25,volume, and for strong-shock, riemann, sedov and noh every scheme: "
                    "ssph,disph,pa:0.1,pa:0.2,pa:0.25,pa:0.5,volume)")
     v.add_argument("--problems", help="comma-separated problems, PROBLEM-Dd for one dimension, or a case's name "
-                   "(riemann-1d-test3) (default: all)")
+                   "(riemann-1d-test3) (default: all but evrard-3d-convergence, which runs only when named)")
     v.add_argument("--out", default="validation", help="output directory (default: validation)")
     v.set_defaults(func=cmd_validate)
     b = sub.add_parser("bench", help="time steps of every scheme on a 3-D periodic box")

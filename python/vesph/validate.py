@@ -71,6 +71,7 @@ class Case:
     schemes: Optional[tuple] = None  # the schemes it runs unless --schemes is given (None: DEFAULT_SCHEMES)
     pa_evolve: bool = True           # pa with PA_SETTINGS (evolved Z) rather than its default iterate mode
     columns: Optional[tuple] = None  # the metrics the report's table shows (None: all)
+    on_request: bool = False         # run only when --problems names its key (too long for the suite's 2 hours)
 
     @property
     def key(self) -> str:
@@ -105,6 +106,12 @@ def _pa_iterations() -> Threshold:
 
 #: the source of the self-gravitating runs' energy threshold
 SELF_GRAVITY_ENERGY = "issue 17 item 2: total energy (kinetic, thermal, potential) to 0.5%"
+
+#: the source of the Evrard convergence thresholds (a judgment, not a measurement: first order is what a
+#: shock-capturing method reaches where the flow has a shock, and the margin allows for two resolutions)
+EVRARD_CONVERGES = ("issue 17 item 4: the profiles converge to the 1-D reference; with a shock in the flow, "
+                    "L1 errors converge at first order in the spacing at best (LeVeque 2002, Finite Volume "
+                    "Methods for Hyperbolic Problems), and order ≥ 0.5 between two resolutions asks for half")
 
 #: Toro (2009) table 4.3 / section 6.4 star states, from the exact solver
 TORO = "Toro (2009), exact Riemann solution (star states, ch. 4)"
@@ -247,6 +254,13 @@ SUITE = [
                                "0.5% (|L| against Σ m |r| |v|; the exact flow is radial)", "all"),
                      Threshold("l1_rho", "<", 0.6, DEFAULT_SCHEMES, M + " (0.35-0.46 at 10^4)"),
                      Threshold("l1_v", "<", 0.3, DEFAULT_SCHEMES, M + " (0.15-0.22 at 10^4)")]),
+    Case("evrard", 3, (27,), (27, 58), figure="radial", name="evrard-3d-convergence", on_request=True,
+         order_metric="l1_rho",
+         setup="Evrard's collapse as above at t = 0.8, at about 10^4 and 10^5 particles (resolutions 27 and 58). "
+         "It runs only when named (--problems evrard-3d-convergence): at 10^5 a scheme takes 20 minutes to "
+         "hours on one core, beyond the full suite's two hours.",
+         thresholds=[Threshold(ORDER + f"l1_{q}", ">=", 0.5, DEFAULT_SCHEMES, EVRARD_CONVERGES, full_only=True)
+                     for q in ("rho", "v", "u")]),
     Case("evrard", 3, (12,), (27,), end_quick=3.0, end_full=3.0, figure="radial",
          name="evrard-3d-t3", extra=("time.max_steps=6000",),
          setup="Evrard's collapse as above, to t = 3 (quick mode: 900 particles), in at most 6000 steps (a "
@@ -472,6 +486,18 @@ def check_value(th: Threshold, rec: dict, records: list = ()):
     return rec["metrics"].get(th.metric)
 
 
+def selected_cases(problem_names=None) -> list:
+    """The cases `problem_names` names (problems, PROBLEM-Dd or case keys; None: the whole suite).
+    A case `on_request` runs only when its key is named."""
+    if problem_names:
+        unknown = set(problem_names) - {c.problem for c in SUITE} - {c.key for c in SUITE}
+        if unknown:
+            raise ValueError(f"unknown problem(s) {', '.join(sorted(unknown))} "
+                             f"(known: {', '.join(sorted({c.problem for c in SUITE} | {c.key for c in SUITE}))})")
+    return [c for c in SUITE if c.key in (problem_names or ())
+            or (not c.on_request and (problem_names is None or c.problem in problem_names))]
+
+
 def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=sys.stderr) -> dict:
     """Runs the suite; writes OUT/report.md and OUT/report.html; returns {'passed': n, 'failed': n,
     'failing': [(case, scheme, resolution, what)], 'report': path}. `schemes` (a list of specs such
@@ -479,12 +505,7 @@ def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=s
     each threshold at the case's finest resolution (or at each, for resolution 'all')."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cases = [c for c in SUITE if problem_names is None or c.problem in problem_names or c.key in problem_names]
-    if problem_names:
-        unknown = set(problem_names) - {c.problem for c in SUITE} - {c.key for c in SUITE}
-        if unknown:
-            raise ValueError(f"unknown problem(s) {', '.join(sorted(unknown))} "
-                             f"(known: {', '.join(sorted({c.problem for c in SUITE} | {c.key for c in SUITE}))})")
+    cases = selected_cases(problem_names)
     jobs = [(c, s, r) for c in cases for s in case_schemes(c, schemes) for r in (c.quick if quick else c.full)]
     start = wallclock.perf_counter()
     done = [0]
