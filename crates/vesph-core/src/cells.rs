@@ -109,6 +109,11 @@ pub struct CellGrid<const D: usize> {
     supports: CellSupports,
 }
 
+/// Where no support exceeds a particle's own by more than this factor, its
+/// pair search takes the whole cube around it: pruning cell by cell would
+/// skip too few cells to pay for its tests.
+const UNIFORM_SUPPORTS: f64 = 1.25;
+
 /// The largest support radius among each cell's entries, and among all of
 /// them: what lets a search for the pairs r_ij < max(H_i, H_j) skip the cells
 /// that cannot hold a partner of i. The grid keeps the force pass's (see
@@ -355,7 +360,7 @@ impl<const D: usize> CellGrid<D> {
         mut run: F,
     ) {
         let max_support = supports.max;
-        if max_support <= 1.25 * own_support {
+        if max_support <= UNIFORM_SUPPORTS * own_support {
             // nearly uniform supports: the whole cube is cheaper than pruning cell by cell
             return self.for_each_candidate_run(x, max_support.max(own_support), run);
         }
@@ -591,7 +596,7 @@ impl<const D: usize> CellGrid<D> {
     ) {
         let c = self.coords(cell);
         let radius = own_support.max(self.supports.max);
-        let uniform = self.supports.max <= 1.25 * own_support;
+        let uniform = self.supports.max <= UNIFORM_SUPPORTS * own_support;
         // the box of cells around x that the radius can reach, within `reach` of `cell`
         let (mut lo, mut hi) = ([0usize; D], [0usize; D]);
         for k in 0..D {
