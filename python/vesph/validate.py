@@ -255,9 +255,9 @@ SUITE = [
                      Threshold("l1_rho", "<", 0.6, DEFAULT_SCHEMES, M + " (0.35-0.46 at 10^4)"),
                      Threshold("l1_v", "<", 0.3, DEFAULT_SCHEMES, M + " (0.15-0.22 at 10^4)")]),
     Case("evrard", 3, (27,), (27, 58), figure="radial", name="evrard-3d-convergence", on_request=True,
-         order_metric="l1_rho", pa_evolve=False,
+         order_metric="l1_rho",
          setup="Evrard's collapse as above at t = 0.8, at about 10^4 and 10^5 particles (resolutions 27 and 58). "
-         "pa iterates y every step (its default). It runs only when named (--problems "
+         "It runs only when named (--problems "
          "evrard-3d-convergence): at 10^5 a scheme takes 20 minutes to hours on one core, beyond the full "
          "suite's two hours.",
          thresholds=[Threshold(ORDER + f"l1_{q}", ">=", 0.5, DEFAULT_SCHEMES, EVRARD_CONVERGES, full_only=True)
