@@ -56,6 +56,9 @@ pub struct SchemeInfo {
     pub weight: &'static [(Quantity, Power)],
     /// the kernel `hydro.kernel: auto` means
     pub default_kernel: KernelKind,
+    /// whether `conduction.signal: auto` means the velocity signal |v_ij·r̂_ij| even
+    /// without gravity (formulations.md (F44); with gravity every scheme takes it)
+    pub conducts_on_velocity: bool,
     /// its own settings (`scheme.KEY`)
     pub keys: &'static [Key],
 }
@@ -67,6 +70,7 @@ pub const SCHEMES: &[SchemeInfo] = &[
         summary: "standard SPH, Lagrangian with grad-h terms",
         weight: &[(Quantity::Mass, Power::Fixed(1.0))],
         default_kernel: KernelKind::CubicSpline,
+        conducts_on_velocity: false,
         keys: &[],
     },
     SchemeInfo {
@@ -74,6 +78,7 @@ pub const SCHEMES: &[SchemeInfo] = &[
         summary: "energy-weighted, density-independent SPH (the notes' form)",
         weight: &[(Quantity::ThermalEnergy, Power::Fixed(1.0))],
         default_kernel: KernelKind::CubicSpline,
+        conducts_on_velocity: false,
         keys: &[],
     },
     SchemeInfo {
@@ -84,6 +89,10 @@ pub const SCHEMES: &[SchemeInfo] = &[
             (Quantity::Volume, Power::Fixed(1.0)),
         ],
         default_kernel: KernelKind::CubicSpline,
+        // measured (formulations.md section 5): Price's pressure signal conducts across the
+        // contact of a strong shock tube, which smears it (Toro 3, L1 rho/5 0.0100 -> 0.0053
+        // with the velocity signal); pa's blasts keep their radii with either
+        conducts_on_velocity: true,
         keys: PaSettings::KEYS,
     },
     SchemeInfo {
@@ -93,6 +102,7 @@ pub const SCHEMES: &[SchemeInfo] = &[
         // B-splines are not positive definite in 2-D and 3-D: the matrix can be singular;
         // Wendland C4 (at its own eta, 1.5) keeps the lattice errors below 0.6% where C2 has 2-6%
         default_kernel: KernelKind::WendlandC4,
+        conducts_on_velocity: false,
         keys: VolumeSettings::KEYS,
     },
 ];

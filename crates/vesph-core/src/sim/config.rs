@@ -63,7 +63,7 @@ impl Settings for Config {
         Key::new("external.x", Default::Float(0.0), Rule::Any, "the external potential's centre, x"),
         Key::new("external.y", Default::Float(0.0), Rule::Any, "the external potential's centre, y"),
         Key::new("external.z", Default::Float(0.0), Rule::Any, "the external potential's centre, z"),
-        Key::new("conduction.signal", Default::Text("auto"), Rule::OneOf(&["auto", "pressure", "velocity"]), "the signal velocity of the conduction: pressure = Price's sqrt(|p_i - p_j| / rho), which a pressure jump switches on; velocity = |v_ij . r_ij| / r, which vanishes at rest, so that a self-gravitating body in hydrostatic equilibrium (a pressure gradient everywhere) does not conduct (Wadsley et al. 2008, Phantom); auto = velocity with gravity or an external potential, pressure otherwise"),
+        Key::new("conduction.signal", Default::Text("auto"), Rule::OneOf(&["auto", "pressure", "velocity"]), "the signal velocity of the conduction: pressure = Price's sqrt(|p_i - p_j| / rho), which a pressure jump switches on; velocity = |v_ij . r_ij| / r, which vanishes at rest, so that a self-gravitating body in hydrostatic equilibrium (a pressure gradient everywhere) does not conduct (Wadsley et al. 2008, Phantom); auto = velocity with gravity or an external potential and for pa (it smears a strong shock tube's contact less: docs/formulations.md section 5), pressure otherwise"),
         Key::new("time.cfl", Default::Float(0.3), Rule::within(0.0, 1.0), "Courant factor of the time step"),
         Key {
             allow_inf: true,
@@ -186,6 +186,7 @@ impl Settings for Config {
             "external.y" => self.external.centre[1] = v.as_f64(),
             "external.z" => self.external.centre[2] = v.as_f64(),
             // `auto` is pressure here; [`Config::from_settings`] makes it velocity with gravity
+            // and for the schemes whose catalogue entry asks for it
             "conduction.signal" => self.conduction.velocity_signal = v.as_text() == "velocity",
             "time.cfl" => self.cfl = v.as_f64(),
             "time.dt_max" => self.dt_max = v.as_f64(),
@@ -248,8 +249,9 @@ impl Config {
             c.kernel = c.scheme.info().default_kernel;
         }
         if auto("conduction.signal") {
-            // a pressure gradient is no discontinuity where gravity holds it
-            c.conduction.velocity_signal = c.has_gravity();
+            // a pressure gradient is no discontinuity where gravity holds it; and a scheme
+            // may take the velocity signal without gravity too (its catalogue entry)
+            c.conduction.velocity_signal = c.has_gravity() || c.scheme.info().conducts_on_velocity;
         }
         if dim == 1 && auto("viscosity.balsara") {
             // shear needs two dimensions
@@ -291,7 +293,7 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scheme::{PaSettings, VolumeSettings, VolumeSolver, ZUpdate};
+    use crate::scheme::{PaSettings, VolumeSettings, VolumeSolver, ZUpdate, SCHEMES};
 
     fn set(k: &str, v: Value) -> (String, Value) {
         (k.to_string(), v)
@@ -372,6 +374,29 @@ mod tests {
             "auto is the scheme's kernel"
         );
         assert!(!v.viscosity.balsara, "auto is off in 1-D");
+        // conduction.signal: auto is the catalogue's choice without gravity, velocity with it,
+        // and a value given is kept
+        let signal = |scheme: &str, more: &[(String, Value)]| {
+            let mut s = vec![set("scheme.name", Value::Text(scheme.into()))];
+            s.extend_from_slice(more);
+            Config::from_settings(3, &s)
+                .unwrap()
+                .conduction
+                .velocity_signal
+        };
+        let gravity = [set("gravity.enabled", Value::Bool(true))];
+        let pressure = [set("conduction.signal", Value::Text("pressure".into()))];
+        for info in SCHEMES {
+            assert_eq!(
+                signal(info.name, &[]),
+                info.conducts_on_velocity,
+                "{}",
+                info.name
+            );
+            assert!(signal(info.name, &gravity), "{}", info.name);
+            assert!(!signal(info.name, &pressure), "{}", info.name);
+        }
+        assert!(signal("pa", &[]) && !signal("disph", &[]));
         let e = Config::from_settings(1, &[set("hydro.gama", Value::Float(1.4))]).unwrap_err();
         assert_eq!(e.message, "hydro.gama is not a setting of the engine");
         let e = Config::from_settings(1, &[set("scheme.alpha", Value::Float(0.1))]).unwrap_err();
