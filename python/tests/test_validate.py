@@ -37,6 +37,20 @@ def test_quick_thresholds_hold_and_the_report_is_written(tmp_path):
     assert log2.getvalue().count("reused") == len([c for c in SUITE if c.key == "sod-1d"][0].quick) * 4
 
 
+def test_swifts_errors_are_checked_at_the_resolution_they_were_measured_at():
+    # issue 14 item 2: SWIFT's best L1 errors at 400 per unit length, on Sod and Toro 3, for ssph and pa
+    for key in ("sod-1d", "strong-shock-1d"):
+        c = case(key)
+        held = [th for th in c.thresholds if th.schemes == V.AGAINST_SWIFT]
+        assert {th.metric for th in held} == {"l1_rho", "l1_v", "l1_p"}
+        for th in held:
+            assert th.op == "<=" and V.checked_resolutions(th, c.quick) == V.checked_resolutions(th, c.full) == (400,)
+    th = case("strong-shock-1d").thresholds[0]
+    assert V.checked_resolutions(th, (400, 800)) == (400, 800)          # "all"
+    assert V.checked_resolutions(V.Threshold("e", "<", 1, (), ""), (100, 400)) == (400,)   # "finest"
+    assert V.SWIFT_BEST["strong-shock"]["l1_rho"] == 0.0066 * 5         # L1 / (ρ 5, v 19.6, P 1000)
+
+
 def test_unknown_problem_is_refused(tmp_path, capsys):
     assert main(["validate", "--quick", "--problems", "sodd", "--out", str(tmp_path)]) == 2
     assert "sodd" in capsys.readouterr().err
@@ -54,6 +68,10 @@ def test_the_issue_13_cases_hold_every_scheme_to_the_same_physical_thresholds():
         assert V.case_schemes(c) == every and not c.pa_evolve
         assert not any("pa" in s and "evolve" in s for s in V.scheme_overrides("pa:0.1", c.pa_evolve))
         for th in c.thresholds:
+            if th.source.endswith("(issue 14 item 2)"):
+                # SWIFT's measured errors, a named reference, held only by the schemes issue 14 names
+                assert th.schemes == V.AGAINST_SWIFT and th.resolution == 400 and key == "strong-shock-1d"
+                continue
             assert "regression guard" not in th.source and "measured" not in th.source
             if th.metric == "solver_iterations_median":
                 assert (th.op, th.value, th.schemes) == ("<=", 10, V.PA)
@@ -66,7 +84,8 @@ def test_the_issue_13_cases_hold_every_scheme_to_the_same_physical_thresholds():
             **{f"riemann-1d-test{t}": {} for t in (2, 5)}}
     for key, bounds in want.items():
         c = case(key)
-        assert {th.metric: th.value for th in c.thresholds if th.metric != "solver_iterations_median"} == bounds
+        assert {th.metric: th.value for th in c.thresholds
+                if th.metric != "solver_iterations_median" and th.schemes != V.AGAINST_SWIFT} == bounds
     assert case("sedov-2d").quick == (48,) and 48 in case("sedov-2d").full
     assert case("sedov-3d").quick == case("sedov-3d").full == (32,)
     assert case("noh-2d").quick == (50,)

@@ -38,7 +38,8 @@ class Threshold:
     value: float
     schemes: tuple     # the schemes expected to meet it
     source: str        # where the number comes from
-    resolution: str = "finest"  # "finest" or "all": at the case's finest resolution, or at each
+    resolution: object = "finest"  # "finest", "all" or a number: at the case's finest resolution, at each,
+    #                                or at that one (where a reference was measured at it)
     full_only: bool = False     # checked only by the full suite (an order over its resolutions)
 
     def check(self, v: float) -> bool:
@@ -113,6 +114,22 @@ EVRARD_CONVERGES = ("issue 17 item 4: the profiles converge to the 1-D reference
                     "L1 errors converge at first order in the spacing at best (LeVeque 2002, Finite Volume "
                     "Methods for Hyperbolic Problems), and order ≥ 0.5 between two resolutions asks for half")
 
+#: SWIFT's best L1 errors at vesph's default 1-D resolution, measured side by side (issue 14): on Sod its
+#: minimal SPH, on Toro 3 minimal SPH with its time-step limiter (L1 / (ρ 5, v 19.6, P 1000))
+SWIFT_BEST = {"sod": {"l1_rho": 0.00452, "l1_v": 0.00979, "l1_p": 0.00542},
+              "strong-shock": {"l1_rho": 0.0066 * 5, "l1_v": 0.0064 * 19.6, "l1_p": 0.0056 * 1000}}
+#: the schemes held to SWIFT's best: pa, the best density-independent one, and ssph, against SWIFT's
+#: own standard SPH (issue 14 item 2)
+AGAINST_SWIFT = ("ssph", "pa:0.1", "pa:0.25")
+
+
+def _against_swift(problem: str) -> list:
+    best = SWIFT_BEST[problem]
+    return [Threshold(m, "<=", v, AGAINST_SWIFT, f"SWIFT 2026.04's best at 400 particles per unit length, "
+                      f"{'minimal SPH' if problem == 'sod' else 'minimal SPH with its limiter'}, run "
+                      "beside vesph (issue 14 item 2)", 400) for m, v in best.items()]
+
+
 #: Toro (2009) table 4.3 / section 6.4 star states, from the exact solver
 TORO = "Toro (2009), exact Riemann solution (star states, ch. 4)"
 #: the columns of the Riemann cases' tables (record.json holds every metric)
@@ -170,7 +187,8 @@ SUITE = [
          thresholds=[Threshold("l1_rho", "<", 0.01, CONV, "exact Riemann solution, Toro 2009 ch. 4; 400 particles"),
                      Threshold("l1_v", "<", 0.02, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
                      Threshold("l1_p", "<", 0.01, CONV, "exact Riemann solution, Toro 2009 ch. 4"),
-                     Threshold("l1_rho", "<", 0.03, ("volume",), M + " (0.019)")]),
+                     Threshold("l1_rho", "<", 0.03, ("volume",), M + " (0.019)"),
+                     *_against_swift("sod")]),
     Case("sod", 3, (16,), (16, 32, 64), figure="tube", order_metric="l1_rho",
          setup="The 3-D Sod tube on lattices, cross-section 16 left "
          "spacings, binned along x.", thresholds=[Threshold("l1_rho", "<", 0.07, ALL, M + " (0.043-0.049)")]),
@@ -183,6 +201,7 @@ SUITE = [
                                "ρ*L = 0.57506, ρ*R = 5.99924; issue 13 item 2", "all"),
                      Threshold("abs_shock_position_error", "<", 0.02, EVERY, "the exact shock at S t, S = 23.5175 "
                                "(Toro 2009), to 8 unshocked spacings at 400", "all"),
+                     *_against_swift("strong-shock"),
                      _pa_iterations()]),
     *(_riemann_case(test) for test in (1, 2, 3, 4, 5)),
     Case("contact", 1, (100,), (100, 200), end_quick=0.5, figure="tube", order_metric="pressure_blip",
@@ -535,7 +554,7 @@ def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=s
             for th in [COMPLETES] + list(c.thresholds):
                 if th is not COMPLETES and (s not in th.schemes or (quick and th.full_only)):
                     continue
-                for r in (res_list if th.resolution == "all" else (max(res_list),)):
+                for r in checked_resolutions(th, res_list):
                     rec = recs[(s, r)]
                     v = check_value(th, rec, [recs[(s, q)] for q in res_list])
                     ok = th.check(v)
@@ -553,6 +572,15 @@ def validate(out, quick: bool = True, schemes=None, problem_names=None, stream=s
     (out / "report.md").write_text(md)
     (out / "report.html").write_text(render_html(sections, quick, schemes, out, passed, failed, failing))
     return {"passed": passed, "failed": failed, "failing": failing, "report": str(out / "report.md")}
+
+
+def checked_resolutions(th: Threshold, res_list: tuple) -> tuple:
+    """The resolutions of a case at which a threshold is checked."""
+    if th.resolution == "all":
+        return tuple(res_list)
+    if th.resolution == "finest":
+        return (max(res_list),)
+    return tuple(r for r in res_list if r == th.resolution)
 
 
 def threshold_text(th: Threshold) -> str:
