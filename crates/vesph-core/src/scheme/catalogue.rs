@@ -91,7 +91,8 @@ pub const SCHEMES: &[SchemeInfo] = &[
         default_kernel: KernelKind::CubicSpline,
         // measured (formulations.md section 5): Price's pressure signal conducts across the
         // contact of a strong shock tube, which smears it (Toro 3, L1 rho/5 0.0100 -> 0.0053
-        // with the velocity signal); pa's blasts keep their radii with either
+        // with the velocity signal); its blasts stay within 5% of Sedov's radius with either,
+        // except at alpha = 0.5 in 3-D (+5.2% with the velocity signal, +2.6% with Price's)
         conducts_on_velocity: true,
         keys: PaSettings::KEYS,
     },
