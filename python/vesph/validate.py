@@ -121,13 +121,15 @@ SWIFT_BEST = {"sod": {"l1_rho": 0.00452, "l1_v": 0.00979, "l1_p": 0.00542},
 #: the schemes held to SWIFT's best: pa, the best density-independent one, and ssph, against SWIFT's
 #: own standard SPH (issue 14 item 2)
 AGAINST_SWIFT = ("ssph", "pa:0.1", "pa:0.25")
+#: the resolution (particles per unit length) SWIFT_BEST was measured at, and is checked at
+SWIFT_RESOLUTION = 400
 
 
 def _against_swift(problem: str) -> list:
     best = SWIFT_BEST[problem]
-    return [Threshold(m, "<=", v, AGAINST_SWIFT, f"SWIFT 2026.04's best at 400 particles per unit length, "
-                      f"{'minimal SPH' if problem == 'sod' else 'minimal SPH with its limiter'}, run "
-                      "beside vesph (issue 14 item 2)", 400) for m, v in best.items()]
+    return [Threshold(m, "<=", v, AGAINST_SWIFT, f"SWIFT 2026.04's best at {SWIFT_RESOLUTION} particles per unit "
+                      f"length, {'minimal SPH' if problem == 'sod' else 'minimal SPH with its limiter'}, run "
+                      "beside vesph (issue 14 item 2)", SWIFT_RESOLUTION) for m, v in best.items()]
 
 
 #: Toro (2009) table 4.3 / section 6.4 star states, from the exact solver
