@@ -48,9 +48,12 @@ def swift_binary(build_root: Path, hydro: str) -> Path:
 
 def vesph_settings() -> dict:
     """The defaults vesph's bench runs with, that SWIFT's parameters have to match."""
-    from vesph.params import SCHEMA
+    from vesph.params import SCHEMA, scheme_value
 
-    d = {sec + "." + k: v.default for sec in ("hydro", "time", "viscosity") for k, v in SCHEMA[sec].items()}
+    # one parameter file serves every pair: the family's values (disph's), where a scheme has its
+    # own (viscosity.alpha: ssph's differs, which does not change the cost of a step)
+    d = {sec + "." + k: scheme_value(v, v.default, "disph")
+         for sec in ("hydro", "time", "viscosity") for k, v in SCHEMA[sec].items()}
     eta = d["hydro.eta"] or 1.2348  # 0 = the kernel's own: 1.2348 for the cubic spline
     return {"gamma": d["hydro.gamma"], "eta": eta, "cfl": d["time.cfl"], "alpha": d["viscosity.alpha"],
             "h_tolerance": d["hydro.h_tolerance"], "dt_max": d["time.dt_max"]}

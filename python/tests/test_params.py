@@ -183,6 +183,28 @@ def test_balsara_accepts_booleans():
     assert "viscosity.balsara must be one of" in error(text="viscosity:\n  balsara: maybe\n")
 
 
+def test_dissipation_strengths_take_a_number_or_the_schemes_own():
+    """viscosity.alpha and conduction.alpha: auto (the default) is the scheme's own value, from the
+    engine's catalogue, and the family's under gravity; a number is kept; anything else is refused."""
+    from vesph.params import scheme_value
+
+    for name in ("viscosity.alpha", "conduction.alpha"):
+        sec, key = name.split(".")
+        k = SCHEMA[sec][key]
+        assert k.default == "auto" and set(k.scheme_own) == set(SCHEME_KEYS)
+        assert load_params()[name] == "auto"
+        assert load_params(overrides=[f"{name}=auto"])[name] == "auto"
+        assert load_params(text=f"{sec}:\n  {key}: 2\n")[name] == 2.0
+        assert f"{name} must be a float or auto, got str 'strong'" in error(overrides=[f"{name}=strong"])
+        assert f"{name} must be >= 0" in error(overrides=[f"{name}=-1"])
+        for scheme, own in k.scheme_own.items():
+            assert scheme_value(k, "auto", scheme) == own
+            assert scheme_value(k, "auto", scheme, gravity=True) == k.gravity_own
+            assert scheme_value(k, 0.5, scheme) == 0.5
+    # ssph takes SWIFT minimal's alpha (formulations.md section 5)
+    assert SCHEMA["viscosity"]["alpha"].scheme_own["ssph"] == 0.8
+
+
 def test_to_yaml_round_trips():
     p = load_params(text="problem:\n  name: sod\nscheme:\n  name: pa\n  alpha: 0.5\n",
                     overrides=["viscosity.balsara=off", "hydro.gamma=1.4", "output.plot=false"])
@@ -254,7 +276,9 @@ def test_engine_settings_are_the_schema_defaults_and_checked_by_the_engine():
                               ({"time.cfl": 2.0}, r"time.cfl must be in \(0, 1\], got 2"),
                               ({"scheme.alpha": 0.1}, "scheme.alpha is not a setting of scheme disph"),
                               ({"scheme.name": "volume", "scheme.solver": "gmres"},
-                               "scheme.solver must be one of sor, cg, got 'gmres'")]:
+                               "scheme.solver must be one of sor, cg, got 'gmres'"),
+                              ({"viscosity.alpha": "on"}, "viscosity.alpha must be a number or auto, got 'on'"),
+                              ({"conduction.alpha": -1.0}, "conduction.alpha must be >= 0, got -1")]:
         with pytest.raises(InputError, match=message):
             engine(settings)
     e = engine({"scheme.name": "pa", "scheme.alpha": 0.5, "hydro.gamma": 1.4})

@@ -60,8 +60,9 @@ def test_strong_shock_runs_and_the_shock_sits_where_the_exact_solution_puts_it(t
 
 
 def test_pa_alpha_one_gives_the_disph_errors(tmp_path):
-    # the same dissipation for both: pa's conduction.signal auto is the velocity signal, disph's Price's
-    same = ("conduction.signal=pressure", "problem.resolution=100", "output.snapshots=1", "output.plot=false")
+    # the same dissipation for both: pa's own (conduction.alpha and .signal: auto) differs from disph's
+    same = ("conduction.signal=pressure", "conduction.alpha=8", "problem.resolution=100", "output.snapshots=1",
+            "output.plot=false")
     a = run(params("sod", "scheme.name=disph", *same), out_dir=tmp_path / "a", quiet=True)
     b = run(params("sod", "scheme.name=pa", "scheme.alpha=1", *same), out_dir=tmp_path / "b", quiet=True)
     for q in ("rho", "v", "p"):

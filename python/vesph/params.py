@@ -51,6 +51,8 @@ class Key:
     allow_inf: bool = False             # float keys: accept +-inf (NaN is never accepted)
     bool_as: Optional[tuple] = None     # str keys: (value for false, value for true) for YAML booleans
     variants: Optional[dict] = None     # scheme.name: {choice: {key: Key}} of choice-dependent keys
+    scheme_own: Optional[dict] = None   # float keys that take "auto": {scheme: the value auto means}
+    gravity_own: Optional[float] = None  # ... and what it means for every scheme under gravity
 
 
 def _engine_key(d: dict) -> Key:
@@ -61,7 +63,16 @@ def _engine_key(d: dict) -> Key:
                                         for v in d["range"])
         check = _bound(lo, hi, lo_closed=lo_closed, hi_closed=hi_closed)
     return Key(d["type"], d["default"], d["doc"], choices=tuple(d["choices"]) if "choices" in d else None,
-               check=check, allow_inf=d["allow_inf"], bool_as=tuple(d["bool_words"]) if d["bool_words"] else None)
+               check=check, allow_inf=d["allow_inf"], bool_as=tuple(d["bool_words"]) if d["bool_words"] else None,
+               scheme_own=d.get("scheme_own"), gravity_own=d.get("gravity_own"))
+
+
+def scheme_value(key: Key, value: Any, scheme: str, gravity: bool = False) -> Any:
+    """`value` of `key`, with the word of a key that takes one for the scheme's own value (its
+    default, ``auto``) replaced by what it means for `scheme` (the engine's catalogue)."""
+    if key.scheme_own is None or value != key.default:
+        return value
+    return key.gravity_own if gravity else key.scheme_own[scheme]
 
 
 #: the engine's schemes (name, summary, weight, default_kernel, keys), in its order
@@ -252,8 +263,12 @@ def _coerce(dotted: str, k: Key, v: Any, where: str, raw: Optional[str]) -> Any:
     bad = lambda: fail(f"must be {_TYPE_NAMES[k.type]}, got {got}")
     if v is None and k.default is None:
         return None
+    if k.scheme_own is not None and v == k.default:      # the word: the scheme's own value
+        return v
     if k.type == "float":
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            if k.scheme_own is not None:
+                fail(f"must be a float or {k.default}, got {got}")
             bad()
         v = float(v)
         if math.isnan(v) or (math.isinf(v) and not k.allow_inf):
@@ -427,6 +442,9 @@ def _table(keys: Dict[str, Key], prefix: str) -> list:
             meaning += f" Must be {k.check.desc}."
         if k.allow_inf:
             meaning += " `.inf` allowed."
+        if k.scheme_own is not None:
+            meaning += (" `auto`: " + ", ".join(f"{name} {_fmt(v)}" for name, v in k.scheme_own.items())
+                        + f"; with gravity {_fmt(k.gravity_own)}.")
         meaning = meaning.replace("|", "\\|")
         rows.append(f"| `{prefix}{name}` | {k.type} | `{_fmt(k.default)}` | {meaning} |")
     return rows

@@ -33,6 +33,9 @@ pub enum Default {
     Bool(bool),
     /// a word
     Text(&'static str),
+    /// a number, or the word `auto` (the default): the scheme's own value, from its
+    /// catalogue entry ([`crate::scheme::SchemeInfo`])
+    SchemeOwn,
 }
 
 impl Default {
@@ -43,9 +46,13 @@ impl Default {
             Default::Int(x) => Value::Int(x),
             Default::Bool(x) => Value::Bool(x),
             Default::Text(x) => Value::Text(x.to_string()),
+            Default::SchemeOwn => Value::Text(AUTO.to_string()),
         }
     }
 }
+
+/// The word a [`Default::SchemeOwn`] setting takes for the scheme's own value.
+pub const AUTO: &str = "auto";
 
 /// Which values a setting accepts, besides having its default's type.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,8 +139,17 @@ impl Key {
                 }
                 Some(*x)
             }
-            (Default::Float(_), Value::Int(x)) | (Default::Int(_), Value::Int(x)) => {
-                Some(*x as f64)
+            (Default::Float(_) | Default::SchemeOwn, Value::Int(x))
+            | (Default::Int(_), Value::Int(x)) => Some(*x as f64),
+            (Default::SchemeOwn, Value::Float(x)) => {
+                if !x.is_finite() {
+                    return bad(format!("must be a finite number or {AUTO}, got {x}"));
+                }
+                Some(*x)
+            }
+            (Default::SchemeOwn, Value::Text(t)) if t == AUTO => None,
+            (Default::SchemeOwn, Value::Text(t)) => {
+                return bad(format!("must be a number or {AUTO}, got '{t}'"))
             }
             (Default::Bool(_), Value::Bool(_)) => None,
             (Default::Text(_), Value::Text(_)) => None,
@@ -171,6 +187,7 @@ impl Key {
             Default::Int(_) => "an integer",
             Default::Bool(_) => "true or false",
             Default::Text(_) => "a word",
+            Default::SchemeOwn => "a number or auto",
         }
     }
 

@@ -10,6 +10,7 @@
 //! Initial conditions and their checks are in `initial.rs`.
 
 mod config;
+pub use config::scheme_own;
 mod global;
 mod individual;
 mod initial;

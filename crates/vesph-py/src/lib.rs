@@ -5,15 +5,15 @@
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict};
+use pyo3::types::{PyBool, PyDict, PyString};
 
 use vesph_core::error::{Error, ErrorKind};
 use vesph_core::geometry::SimBox;
 use vesph_core::kernel::{Kernel, KernelKind};
 use vesph_core::particles::{Column, FieldInfo, FieldRef, FieldType, Particles};
 use vesph_core::scheme::{Power, SCHEMES};
-use vesph_core::settings::{Default as KeyDefault, Key, Rule, Settings, Value};
-use vesph_core::sim::{Config, InitialState, Simulation};
+use vesph_core::settings::{Default as KeyDefault, Key, Rule, Settings, Value, AUTO};
+use vesph_core::sim::{scheme_own, Config, InitialState, Simulation};
 
 /// The engine's error as the matching `vesph.errors` exception (which keeps
 /// ValueError or RuntimeError as its base).
@@ -68,6 +68,12 @@ fn setting_value(key: &Key, name: &str, v: &Bound<'_, PyAny>) -> PyResult<Value>
         KeyDefault::Int(_) if !v.is_instance_of::<PyBool>() => {
             Value::Int(v.extract().map_err(|_| wrong())?)
         }
+        KeyDefault::SchemeOwn if v.is_instance_of::<PyString>() => {
+            Value::Text(v.extract().map_err(|_| wrong())?)
+        }
+        KeyDefault::SchemeOwn if !v.is_instance_of::<PyBool>() => {
+            Value::Float(v.extract().map_err(|_| wrong())?)
+        }
         KeyDefault::Bool(_) if v.is_instance_of::<PyBool>() => Value::Bool(v.extract()?),
         KeyDefault::Text(_) => Value::Text(v.extract().map_err(|_| wrong())?),
         _ => return Err(wrong()),
@@ -106,6 +112,7 @@ fn key_dict<'py>(py: Python<'py>, key: &Key) -> PyResult<Bound<'py, PyDict>> {
         KeyDefault::Int(x) => ("int", x.into_pyobject(py)?.into_any()),
         KeyDefault::Bool(x) => ("bool", PyBool::new(py, x).to_owned().into_any()),
         KeyDefault::Text(x) => ("str", x.into_pyobject(py)?.into_any()),
+        KeyDefault::SchemeOwn => ("float", AUTO.into_pyobject(py)?.into_any()),
     };
     d.set_item("type", kind)?;
     d.set_item("default", default)?;
@@ -123,6 +130,15 @@ fn key_dict<'py>(py: Python<'py>, key: &Key) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("allow_inf", key.allow_inf)?;
     d.set_item("bool_words", key.bool_words)?;
     d.set_item("public", key.public)?;
+    // a number or auto: what auto means for each scheme without gravity, and for all with it
+    if key.default == KeyDefault::SchemeOwn {
+        let own = PyDict::new(py);
+        for info in SCHEMES {
+            own.set_item(info.name, scheme_own(key.name, info, false))?;
+        }
+        d.set_item("scheme_own", own)?;
+        d.set_item("gravity_own", scheme_own(key.name, &SCHEMES[0], true))?;
+    }
     Ok(d)
 }
 

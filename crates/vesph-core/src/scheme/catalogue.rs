@@ -56,11 +56,51 @@ pub struct SchemeInfo {
     pub weight: &'static [(Quantity, Power)],
     /// the kernel `hydro.kernel: auto` means
     pub default_kernel: KernelKind,
-    /// whether `conduction.signal: auto` means the velocity signal |v_ij·r̂_ij| even
-    /// without gravity (formulations.md (F44); with gravity every scheme takes it)
-    pub conducts_on_velocity: bool,
+    /// its dissipation without gravity: what `viscosity.alpha`, `conduction.alpha`
+    /// and `conduction.signal` mean when they are `auto` (formulations.md §5; with
+    /// gravity every scheme takes [`GRAVITY_DISSIPATION`])
+    pub dissipation: Dissipation,
     /// its own settings (`scheme.KEY`)
     pub keys: &'static [Key],
+}
+
+/// A scheme's own artificial viscosity and conduction: the values its `auto`
+/// settings take, each chosen by measurement (formulations.md §5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dissipation {
+    /// `viscosity.alpha: auto`, Monaghan's α (formulations.md (F41))
+    pub viscosity_alpha: f64,
+    /// `conduction.alpha: auto`, Price's α_u (formulations.md (F44))
+    pub conduction_alpha: f64,
+    /// whether `conduction.signal: auto` means the velocity signal |v_ij·r̂_ij|
+    /// instead of Price's pressure signal (formulations.md (F44))
+    pub conducts_on_velocity: bool,
+}
+
+/// The family's dissipation: Monaghan's α = 1, and α_u = 8 on Price's pressure signal.
+const FAMILY_DISSIPATION: Dissipation = Dissipation {
+    viscosity_alpha: 1.0,
+    conduction_alpha: 8.0,
+    conducts_on_velocity: false,
+};
+
+/// The dissipation of every scheme under gravity (self-gravity or an external potential):
+/// the velocity signal, which vanishes in hydrostatic equilibrium, at the family's α and α_u
+/// (measured, formulations.md §5: the n = 1 polytrope keeps its radius best with them).
+pub const GRAVITY_DISSIPATION: Dissipation = Dissipation {
+    conducts_on_velocity: true,
+    ..FAMILY_DISSIPATION
+};
+
+impl SchemeInfo {
+    /// What its `auto` dissipation settings mean, with gravity or without.
+    pub fn dissipation(&self, gravity: bool) -> Dissipation {
+        if gravity {
+            GRAVITY_DISSIPATION
+        } else {
+            self.dissipation
+        }
+    }
 }
 
 /// Every scheme, in the order the docs list them.
@@ -70,7 +110,15 @@ pub const SCHEMES: &[SchemeInfo] = &[
         summary: "standard SPH, Lagrangian with grad-h terms",
         weight: &[(Quantity::Mass, Power::Fixed(1.0))],
         default_kernel: KernelKind::CubicSpline,
-        conducts_on_velocity: false,
+        // measured (formulations.md section 5): SWIFT minimal's alpha = 0.8, and a little
+        // conduction on the velocity signal (Price's own alpha_u = 1), put ssph at or below
+        // SWIFT minimal on Sod and on Toro 3 together; with the family's, Toro 3's contact
+        // smears (L1 rho/5 0.0080 against SWIFT's 0.0066)
+        dissipation: Dissipation {
+            viscosity_alpha: 0.8,
+            conduction_alpha: 1.0,
+            conducts_on_velocity: true,
+        },
         keys: &[],
     },
     SchemeInfo {
@@ -78,7 +126,7 @@ pub const SCHEMES: &[SchemeInfo] = &[
         summary: "energy-weighted, density-independent SPH (the notes' form)",
         weight: &[(Quantity::ThermalEnergy, Power::Fixed(1.0))],
         default_kernel: KernelKind::CubicSpline,
-        conducts_on_velocity: false,
+        dissipation: FAMILY_DISSIPATION,
         keys: &[],
     },
     SchemeInfo {
@@ -90,10 +138,14 @@ pub const SCHEMES: &[SchemeInfo] = &[
         ],
         default_kernel: KernelKind::CubicSpline,
         // measured (formulations.md section 5): Price's pressure signal conducts across the
-        // contact of a strong shock tube, which smears it (Toro 3, L1 rho/5 0.0100 -> 0.0053
-        // with the velocity signal); its blasts stay within 5% of Sedov's radius with either,
-        // except at alpha = 0.5 in 3-D (+5.2% with the velocity signal, +2.6% with Price's)
-        conducts_on_velocity: true,
+        // contact of a strong shock tube, which smears it (Toro 3, L1 rho/5 0.0100 -> 0.0050
+        // with the velocity signal at alpha_u = 4); at the family's alpha_u = 8 the 3-D Sedov
+        // shell at alpha = 0.5 runs 5.2% ahead, at 4 it is within 5%
+        dissipation: Dissipation {
+            conduction_alpha: 4.0,
+            conducts_on_velocity: true,
+            ..FAMILY_DISSIPATION
+        },
         keys: PaSettings::KEYS,
     },
     SchemeInfo {
@@ -103,7 +155,7 @@ pub const SCHEMES: &[SchemeInfo] = &[
         // B-splines are not positive definite in 2-D and 3-D: the matrix can be singular;
         // Wendland C4 (at its own eta, 1.5) keeps the lattice errors below 0.6% where C2 has 2-6%
         default_kernel: KernelKind::WendlandC4,
-        conducts_on_velocity: false,
+        dissipation: FAMILY_DISSIPATION,
         keys: VolumeSettings::KEYS,
     },
 ];

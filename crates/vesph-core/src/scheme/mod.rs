@@ -13,7 +13,7 @@ mod pa;
 mod ssph;
 mod volume;
 
-pub use catalogue::{Power, Quantity, SchemeInfo, SCHEMES};
+pub use catalogue::{Dissipation, Power, Quantity, SchemeInfo, GRAVITY_DISSIPATION, SCHEMES};
 pub use disph::Disph;
 pub use pa::{PaSettings, PaSolver, PressurePower, Relaxation, ZUpdate};
 pub use ssph::Ssph;

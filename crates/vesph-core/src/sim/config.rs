@@ -6,8 +6,8 @@ use crate::eos::EosChoice;
 use crate::error::{Error, Result};
 use crate::gravity::ExternalKind;
 use crate::kernel::KernelKind;
-use crate::scheme::SchemeChoice;
-use crate::settings::{Default, Key, Rule, Settings, Value};
+use crate::scheme::{SchemeChoice, SchemeInfo};
+use crate::settings::{Default, Key, Rule, Settings, Value, AUTO};
 
 /// A key for tests and programs, not the parameter file.
 const fn internal(name: &'static str, default: Default, rule: Rule, doc: &'static str) -> Key {
@@ -39,7 +39,7 @@ impl Settings for Config {
         Key::new("hydro.h_max_iterations", Default::Int(50), Rule::above(0.0, false), "maximum smoothing-length iterations"),
         Key::new("hydro.eos", Default::Text("ideal"), Rule::OneOf(&["ideal", "stiffened"]), "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf"),
         Key::new("hydro.p_inf", Default::Float(0.0), Rule::above(0.0, true), "stiffened gas: the stiffening pressure p_inf"),
-        Key::new("viscosity.alpha", Default::Float(1.0), Rule::above(0.0, true), "artificial viscosity strength"),
+        Key::new("viscosity.alpha", Default::SchemeOwn, Rule::above(0.0, true), "artificial viscosity strength, Monaghan's alpha; auto = the scheme's own (docs/formulations.md section 5)"),
         Key::new("viscosity.beta", Default::Float(3.0), Rule::above(0.0, true), "v_sig = c_i + c_j - beta w_ij, Monaghan 1997"),
         Key {
             bool_words: Some(("off", "on")),
@@ -48,7 +48,7 @@ impl Settings for Config {
         Key::new("viscosity.time_dependent", Default::Bool(false), Rule::Any, "evolve each particle's alpha with the Cullen & Dehnen (2010) shock indicator, between viscosity.alpha_min and viscosity.alpha"),
         Key::new("viscosity.alpha_min", Default::Float(0.0), Rule::above(0.0, true), "time-dependent viscosity: the alpha it decays to away from shocks"),
         Key::new("viscosity.decay_length", Default::Float(0.05), Rule::above(0.0, false), "time-dependent viscosity: l in the decay time tau = H / (2 l v_sig), Cullen & Dehnen 2010"),
-        Key::new("conduction.alpha", Default::Float(8.0), Rule::above(0.0, true), "artificial conduction of u (Price 2008) between pairs that do not approach, alpha_u sqrt(|p_i - p_j| / rho_ij) (|p_i - p_j| / (p_i + p_j))^k: off in pressure equilibrium, on at blasts and shocks; 0 turns it off; the default 8 with k = 2 is chosen by measurement (docs/formulations.md section 5)"),
+        Key::new("conduction.alpha", Default::SchemeOwn, Rule::above(0.0, true), "artificial conduction of u (Price 2008) between pairs that do not approach, alpha_u v_sig (|p_i - p_j| / (p_i + p_j))^k, v_sig of conduction.signal: off in pressure equilibrium, on at blasts and shocks; 0 turns it off; auto = the scheme's own, chosen by measurement with k = 2 (docs/formulations.md section 5)"),
         Key::new("conduction.pressure_jump_power", Default::Float(2.0), Rule::above(0.0, true), "the power k of the relative pressure jump that weights each conducting pair: k > 0 keeps conduction off at the small pressure noise of contacts and shear layers; 0 is Price's unweighted form"),
         Key::new("hydro.forces", Default::Bool(true), Rule::Any, "the hydrodynamic forces and heating; false leaves gravity alone (a collisionless run: the smoothing pass still gives each particle its density)"),
         Key::new("gravity.enabled", Default::Bool(false), Rule::Any, "self-gravity by a Barnes-Hut tree with quadrupole moments; 3-D, on a box with no periodic axis"),
@@ -63,7 +63,7 @@ impl Settings for Config {
         Key::new("external.x", Default::Float(0.0), Rule::Any, "the external potential's centre, x"),
         Key::new("external.y", Default::Float(0.0), Rule::Any, "the external potential's centre, y"),
         Key::new("external.z", Default::Float(0.0), Rule::Any, "the external potential's centre, z"),
-        Key::new("conduction.signal", Default::Text("auto"), Rule::OneOf(&["auto", "pressure", "velocity"]), "the signal velocity of the conduction: pressure = Price's sqrt(|p_i - p_j| / rho), which a pressure jump switches on; velocity = |v_ij . r_ij| / r, which vanishes at rest, so that a self-gravitating body in hydrostatic equilibrium (a pressure gradient everywhere) does not conduct (Wadsley et al. 2008, Phantom); auto = velocity with gravity or an external potential and for pa (it smears a strong shock tube's contact less: docs/formulations.md section 5), pressure otherwise"),
+        Key::new("conduction.signal", Default::Text("auto"), Rule::OneOf(&["auto", "pressure", "velocity"]), "the signal velocity of the conduction: pressure = Price's sqrt(|p_i - p_j| / rho), which a pressure jump switches on; velocity = |v_ij . r_ij| / r, which vanishes at rest, so that a self-gravitating body in hydrostatic equilibrium (a pressure gradient everywhere) does not conduct (Wadsley et al. 2008, Phantom); auto = velocity with gravity or an external potential, else the scheme's own (velocity for the schemes whose contact it smears less on a strong shock tube: docs/formulations.md section 5)"),
         Key::new("time.cfl", Default::Float(0.3), Rule::within(0.0, 1.0), "Courant factor of the time step"),
         Key {
             allow_inf: true,
@@ -160,14 +160,22 @@ impl Settings for Config {
                     *p_inf = v.as_f64();
                 }
             }
-            "viscosity.alpha" => self.viscosity.alpha = v.as_f64(),
+            "viscosity.alpha" | "conduction.alpha" => {
+                let value = match v {
+                    Value::Text(_) => scheme_own(name, self.scheme.info(), self.has_gravity()),
+                    _ => v.as_f64(),
+                };
+                match name {
+                    "viscosity.alpha" => self.viscosity.alpha = value,
+                    _ => self.conduction.alpha = value,
+                }
+            }
             "viscosity.beta" => self.viscosity.beta = v.as_f64(),
             // `auto` is on here; [`Config::from_settings`] turns it off in 1-D
             "viscosity.balsara" => self.viscosity.balsara = v.as_text() != "off",
             "viscosity.time_dependent" => self.viscosity.time_dependent = v.as_bool(),
             "viscosity.alpha_min" => self.viscosity.alpha_min = v.as_f64(),
             "viscosity.decay_length" => self.viscosity.decay_length = v.as_f64(),
-            "conduction.alpha" => self.conduction.alpha = v.as_f64(),
             "conduction.pressure_jump_power" => self.conduction.pressure_jump_power = v.as_f64(),
             "hydro.forces" => self.hydro_forces = v.as_bool(),
             "gravity.enabled" => self.gravity.enabled = v.as_bool(),
@@ -198,6 +206,17 @@ impl Settings for Config {
             "engine.resort_every" => self.resort_every = v.as_u64(),
             _ => unreachable!("no engine setting {name}"),
         }
+    }
+}
+
+/// The value that the [`Default::SchemeOwn`] setting `name` takes as `auto` for a scheme, with
+/// gravity or without.
+pub fn scheme_own(name: &str, info: &SchemeInfo, gravity: bool) -> f64 {
+    let own = info.dissipation(gravity);
+    match name {
+        "viscosity.alpha" => own.viscosity_alpha,
+        "conduction.alpha" => own.conduction_alpha,
+        _ => unreachable!("{name} has no value of the scheme's own"),
     }
 }
 
@@ -248,10 +267,19 @@ impl Config {
         if auto("hydro.kernel") {
             c.kernel = c.scheme.info().default_kernel;
         }
+        // the scheme's own dissipation, or under gravity the family's on the velocity signal
+        // (a pressure gradient is no discontinuity where gravity holds it)
+        for name in ["viscosity.alpha", "conduction.alpha"] {
+            if auto(name) {
+                c.put(name, &Value::Text(AUTO.into()));
+            }
+        }
         if auto("conduction.signal") {
-            // a pressure gradient is no discontinuity where gravity holds it; and a scheme
-            // may take the velocity signal without gravity too (its catalogue entry)
-            c.conduction.velocity_signal = c.has_gravity() || c.scheme.info().conducts_on_velocity;
+            c.conduction.velocity_signal = c
+                .scheme
+                .info()
+                .dissipation(c.has_gravity())
+                .conducts_on_velocity;
         }
         if dim == 1 && auto("viscosity.balsara") {
             // shear needs two dimensions
@@ -293,7 +321,9 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scheme::{PaSettings, VolumeSettings, VolumeSolver, ZUpdate, SCHEMES};
+    use crate::scheme::{
+        PaSettings, VolumeSettings, VolumeSolver, ZUpdate, GRAVITY_DISSIPATION, SCHEMES,
+    };
 
     fn set(k: &str, v: Value) -> (String, Value) {
         (k.to_string(), v)
@@ -332,6 +362,10 @@ mod tests {
                 "hydro.kernel" => Value::Text("cubic".into()),
                 "viscosity.balsara" => Value::Text("on".into()),
                 "conduction.signal" => Value::Text("pressure".into()),
+                // and to the scheme's own numbers
+                "viscosity.alpha" | "conduction.alpha" => {
+                    Value::Float(scheme_own(key.name, c.scheme.info(), false))
+                }
                 _ => key.default.value(),
             };
             assert_eq!(c.get(key.name), want, "{}", key.name);
@@ -389,7 +423,7 @@ mod tests {
         for info in SCHEMES {
             assert_eq!(
                 signal(info.name, &[]),
-                info.conducts_on_velocity,
+                info.dissipation.conducts_on_velocity,
                 "{}",
                 info.name
             );
@@ -397,6 +431,58 @@ mod tests {
             assert!(!signal(info.name, &pressure), "{}", info.name);
         }
         assert!(signal("pa", &[]) && !signal("disph", &[]));
+        // viscosity.alpha and conduction.alpha: auto (given or not) is the scheme's own, a
+        // number given is kept, and another word is refused
+        for info in SCHEMES {
+            let of = |more: &[(String, Value)]| {
+                let mut s = vec![set("scheme.name", Value::Text(info.name.into()))];
+                s.extend_from_slice(more);
+                let c = Config::from_settings(1, &s).unwrap();
+                (c.viscosity.alpha, c.conduction.alpha)
+            };
+            let own = (
+                info.dissipation.viscosity_alpha,
+                info.dissipation.conduction_alpha,
+            );
+            assert_eq!(of(&[]), own, "{}", info.name);
+            let gravity = [
+                set("gravity.enabled", Value::Bool(true)),
+                set("gravity.softening", Value::Float(0.01)),
+            ];
+            let under_gravity = (
+                GRAVITY_DISSIPATION.viscosity_alpha,
+                GRAVITY_DISSIPATION.conduction_alpha,
+            );
+            assert_eq!(of(&gravity), under_gravity, "{}", info.name);
+            let auto = Value::Text("auto".into());
+            let both_auto = [
+                set("viscosity.alpha", auto.clone()),
+                set("conduction.alpha", auto),
+            ];
+            assert_eq!(of(&both_auto), own, "{}", info.name);
+            let given = [
+                set("viscosity.alpha", Value::Float(0.3)),
+                set("conduction.alpha", Value::Int(0)),
+            ];
+            assert_eq!(of(&given), (0.3, 0.0), "{}", info.name);
+        }
+        assert_eq!(
+            Config::from_settings(1, &[set("scheme.name", Value::Text("ssph".into()))])
+                .unwrap()
+                .viscosity
+                .alpha,
+            0.8,
+            "ssph takes SWIFT minimal's alpha"
+        );
+        let e = Config::from_settings(1, &[set("viscosity.alpha", Value::Text("on".into()))])
+            .unwrap_err();
+        assert_eq!(
+            e.message,
+            "viscosity.alpha must be a number or auto, got 'on'"
+        );
+        let e =
+            Config::from_settings(1, &[set("conduction.alpha", Value::Float(-1.0))]).unwrap_err();
+        assert_eq!(e.message, "conduction.alpha must be >= 0, got -1");
         let e = Config::from_settings(1, &[set("hydro.gama", Value::Float(1.4))]).unwrap_err();
         assert_eq!(e.message, "hydro.gama is not a setting of the engine");
         let e = Config::from_settings(1, &[set("scheme.alpha", Value::Float(0.1))]).unwrap_err();
