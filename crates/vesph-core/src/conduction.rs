@@ -55,33 +55,28 @@ impl Conduction {
     #[allow(clippy::too_many_arguments)]
     pub fn pair(&self, pi: f64, pj: f64, rhoi: f64, rhoj: f64, vdotr: f64, rinv: f64) -> f64 {
         // branch-free for the force loop: receding pairs get 0 through `apart`, and p_i = p_j
-        // (both 0 included) through jump = 0. sqrt(|Δp|/ρ̄)/ρ̄ = sqrt(|Δp| ρ̄)/ρ̄², so that the
-        // default k = 2 takes one square root and one division (a power function would cost as
-        // much as the rest of the pair)
+        // (both 0 included) through jump = 0. With either signal κ = α s^k (v_sig^u ρ̄) / ρ̄²:
+        // Price's v_sig^u ρ̄ = sqrt(|Δp| ρ̄), one square root, and the velocity signal's
+        // (v_ij·r_ij / r) ρ̄; the default k = 2 then costs one division (a power function would
+        // cost as much as the rest of the pair)
         let rho_mean = 0.5 * (rhoi + rhoj);
         let jump = (pi - pj).abs();
         let apart = if vdotr >= 0.0 { self.alpha } else { 0.0 };
-        if self.velocity_signal {
-            // α s^k |v·r̂| / ρ̄
-            let k = self.pressure_jump_power;
-            let weight = if k == 0.0 {
-                1.0
-            } else {
-                (jump / (pi + pj).max(f64::MIN_POSITIVE)).powf(k)
-            };
-            return apart * weight * vdotr * rinv / rho_mean.max(f64::MIN_POSITIVE);
-        }
-        let root = (jump * rho_mean).sqrt();
+        let signal_rho = if self.velocity_signal {
+            vdotr * rinv * rho_mean
+        } else {
+            (jump * rho_mean).sqrt()
+        };
         let rho2 = rho_mean * rho_mean;
         let k = self.pressure_jump_power;
         let (numerator, denominator) = if k == 2.0 {
             let sum = pi + pj;
-            (jump * jump * root, sum * sum * rho2)
+            (jump * jump * signal_rho, sum * sum * rho2)
         } else if k == 0.0 {
-            (root, rho2)
+            (signal_rho, rho2)
         } else {
             (
-                (jump / (pi + pj).max(f64::MIN_POSITIVE)).powf(k) * root,
+                (jump / (pi + pj).max(f64::MIN_POSITIVE)).powf(k) * signal_rho,
                 rho2,
             )
         };
