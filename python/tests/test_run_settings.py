@@ -44,6 +44,17 @@ def test_bench_threads_are_capped_and_validated():
     assert r.returncode == 2 and "--threads" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_the_bench_times_pa_solving_for_z_every_step_beside_its_evolve_mode():
+    # issue 15 item 3 holds pa in iterate mode (its default) to 2x disph: the bench has that case
+    from vesph import bench
+
+    names = bench.scheme_names()
+    assert names.index("pa-iterate") == names.index("pa") + 1
+    iterate, evolve = bench.worker("pa-iterate", 1, 8, 1), bench.worker("pa", 1, 8, 1)
+    assert iterate["scheme"] == "pa-iterate" and iterate["N"] == evolve["N"] == 512
+    assert iterate["solver_iterations_per_step"] >= 1 and evolve["solver_iterations_per_step"] == 0
+
+
 # ---------------------------------------------------------------- item 9: log_every, seed, plot
 
 

@@ -18,18 +18,21 @@ import sys
 
 import numpy as np
 
-#: settings the bench gives a scheme beyond its defaults: pa evolves Z between iterations
-#: (its cheap mode); every scheme the engine has is benched (vesph.params.SCHEMES)
+#: settings the bench gives a case beyond its scheme's defaults: pa evolves Z between iterations
+#: (its cheap mode), and pa-iterate is pa in its default mode, solving for Z every step (issue 15
+#: item 3 holds it to 2x disph); every scheme the engine has is benched (vesph.params.SCHEMES)
 BENCH_SETTINGS = {
     "pa": {"scheme.alpha": 0.25, "scheme.z_update": "evolve", "scheme.resync_every": 10},
+    "pa-iterate": {"scheme.name": "pa", "scheme.alpha": 0.25, "scheme.z_update": "iterate"},
 }
 
 
 def scheme_names() -> list:
-    """Every scheme the engine has, in its order."""
+    """Every case the bench knows: each scheme the engine has, in its order, and pa-iterate after pa."""
     from .params import SCHEMES
 
-    return list(SCHEMES)
+    names = list(SCHEMES)
+    return [c for s in names for c in ([s, "pa-iterate"] if s == "pa" else [s])]
 
 
 def _rss_kib(field: str) -> int:

@@ -294,7 +294,8 @@ def main(argv=None) -> int:
     b = sub.add_parser("bench", help="time steps of every scheme on a 3-D periodic box")
     b.add_argument("--n", type=int, help="particles (default 10^6; --quick: 10^5)")
     b.add_argument("--quick", action="store_true", help="10^5 particles")
-    b.add_argument("--schemes", help="comma-separated schemes (default: all)")
+    b.add_argument("--schemes", help="comma-separated cases: the schemes, and pa-iterate for pa solving for Z "
+                   "every step (default: all)")
     b.add_argument("--threads", default="1,2", help="comma-separated thread counts (default 1,2)")
     b.add_argument("--steps", type=int, default=5, help="timed steps per case (default 5)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
