@@ -118,6 +118,18 @@ const MAX_CG: u32 = 100;
 /// The largest change of ln y in one Newton step.
 const MAX_LOG_STEP: f64 = 1.0;
 
+/// The relative accuracy η of the conjugate-gradient solve in a Newton step from residual r, for
+/// tolerance τ: η = min(0.1, max(r², τ / 2r)). Near the root the step leaves about η r, so
+/// τ / 2r is just tight enough to end below τ in this step; far from it, r² keeps the
+/// convergence quadratic without solving the linear system tighter than the step is good.
+/// (With η = r, as before, a warm start at r = 1.5e-3 ended at 1.1e-6, just above τ = 1e-6,
+/// and a second Newton step took 14 more products to reach 8e-13.)
+fn newton_forcing(residual: f64, tolerance: f64) -> f64 {
+    (residual * residual)
+        .max(0.5 * tolerance / residual)
+        .min(0.1)
+}
+
 /// Pressure-power SPH (`pa`), y = p^α (formulations.md §3): its settings and
 /// the solver's state and work arrays, kept between steps (no allocation in a step).
 pub struct PressurePower {
@@ -394,8 +406,8 @@ impl PressurePower {
                     self.cg_r[i] = -(sum * z * b).sqrt() * (self.log_y[i] - sum.ln());
                 }
                 pass.ghosts.copy_field(&mut self.scale, n);
-                // inexact Newton: the linear solve is as tight as the residual is small
-                products += self.conjugate_gradients(pass, residual.min(0.1));
+                products +=
+                    self.conjugate_gradients(pass, newton_forcing(residual, self.s.tolerance));
                 let p = &*pass.parts;
                 let mut largest = 0.0f64;
                 for i in 0..n {
@@ -588,5 +600,21 @@ impl<const D: usize> Scheme<D> for PressurePower {
             next_h::<D>(&mut parts.h[..n], &self.rows.number_density[..n], self.eta);
         }
         self.steps_since_sync += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::newton_forcing;
+
+    #[test]
+    fn the_newton_forcing_ends_below_the_tolerance_near_the_root_and_is_quadratic_far_from_it() {
+        let tolerance = 1e-6;
+        // near the root: what is left, about η r, is half the tolerance
+        let r = 1.5e-3;
+        assert!((newton_forcing(r, tolerance) * r - 0.5 * tolerance).abs() < 1e-20);
+        // farther: η = r², at most 0.1
+        assert!((newton_forcing(0.01, tolerance) - 1e-4).abs() < 1e-18);
+        assert_eq!(newton_forcing(0.5, tolerance), 0.1);
     }
 }
