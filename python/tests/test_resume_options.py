@@ -84,7 +84,7 @@ def test_resume_takes_new_output_and_checkpoint_settings(sod_run, tmp_path):
 @pytest.mark.parametrize("option,key,old,new", [
     (["--scheme", "disph"], "scheme.name", "'ssph'", "'disph'"),
     (["--set", "hydro.gamma=1.4"], "hydro.gamma", "1.3", "1.4"),
-    (["--set", "viscosity.alpha=0.5"], "viscosity.alpha", "1.0", "0.5"),
+    (["--set", "viscosity.alpha=0.5"], "viscosity.alpha", "'auto'", "0.5"),
     (["--set", "hydro.kernel=quintic"], "hydro.kernel", "'auto'", "'quintic'"),
     (["--dim", "2"], "problem.dim", "1", "2"),
 ])

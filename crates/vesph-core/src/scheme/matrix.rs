@@ -10,6 +10,8 @@
 //! number density, for h (F40), and the weight-independent parts of the
 //! Balsara inputs.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use crate::cells::{CellGrid, CellSupports};
@@ -37,6 +39,7 @@ impl<T> Shared<T> {
 
 #[derive(Clone, Debug, Default)]
 pub struct SparseRows {
+    /// row r's entries are `offsets[r]..offsets[r] + counts[r]`; it has room up to `offsets[r + 1]`
     offsets: Vec<usize>,
     columns: Vec<u32>,
     values: Vec<f64>,
@@ -45,9 +48,16 @@ pub struct SparseRows {
     diagonal: Vec<f64>,
     /// n_i = Σ_j W(r_ij, h_i), self included: the number density at h_i
     pub number_density: Vec<f64>,
+    /// each row's entries (at the last build)
     counts: Vec<u32>,
     /// each cell's largest support at this step's h, for the neighbour search
     supports: CellSupports,
+}
+
+/// The room a row is given for `count` entries at the last build: an eighth more, and two.
+fn room(count: u32) -> usize {
+    let c = count as usize;
+    c + c / 8 + 2
 }
 
 /// Calls `f(j, r_ij²)` for every neighbour j ≠ i of entry i in the matrix:
@@ -97,70 +107,96 @@ impl SparseRows {
         let gamma_k = k.support_ratio();
         grid.measure_supports(&mut self.supports, |j| gamma_k * p.h[j]);
         let supports = &self.supports;
-        // the counting pass and the filling pass visit a row's neighbours
-        // through one predicate (`for_each_neighbour`), so they find the same entries
-        self.counts.resize(n, 0);
-        self.counts.par_iter_mut().enumerate().for_each(|(r, c)| {
-            // distances only: the kernel is evaluated once, in the filling pass
-            let mut m = 0;
-            for_each_neighbour(p, grid, supports, gamma_k, entry(r), |_, _| m += 1);
-            *c = m;
-        });
-        self.offsets.clear();
-        self.offsets.push(0);
-        let mut total = 0;
-        for &c in &self.counts {
-            total += c as usize;
-            self.offsets.push(total);
+        // One walk fills the rows, each laid out with room for its entries at the last build
+        // and some more. The first build counts them first; a row that finds more than its room
+        // sends the build through a second walk, laid out by the counts the first one found.
+        // Every walk visits a row's neighbours through one predicate (`for_each_neighbour`),
+        // so the entries, and their order, are the same however the rows are laid out.
+        if self.counts.len() != n {
+            self.counts.resize(n, 0);
+            self.counts.par_iter_mut().enumerate().for_each(|(r, c)| {
+                // distances only: the kernel is evaluated in the filling walk
+                let mut m = 0;
+                for_each_neighbour(p, grid, supports, gamma_k, entry(r), |_, _| m += 1);
+                *c = m;
+            });
         }
-        self.columns.resize(total, 0);
-        self.values.resize(total, 0.0);
-        self.gradients.resize(total, 0.0);
         self.diagonal.resize(n, 0.0);
         self.number_density.resize(n, 0.0);
-        let (cols, vals, grads, dens) = (
-            Shared(self.columns.as_mut_ptr()),
-            Shared(self.values.as_mut_ptr()),
-            Shared(self.gradients.as_mut_ptr()),
-            Shared(self.number_density.as_mut_ptr()),
-        );
-        let offsets = &self.offsets;
-        self.diagonal
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(r, diag)| {
-                let (cols, vals, grads, dens) = (cols, vals, grads, dens);
-                let i = entry(r);
-                let (mut at, end) = (offsets[r], offsets[r + 1]);
-                let hi = p.h[i];
-                let mut n_i = k.w(0.0, hi);
-                for_each_neighbour(p, grid, supports, gamma_k, i, |j, r2| {
-                    let dist = r2.sqrt();
-                    let (wi, dwi) = k.w_dw(dist, hi);
-                    let a = 0.5 * (wi + k.w(dist, p.h[j]));
-                    let g = if dist > 0.0 { dwi / dist } else { 0.0 };
-                    n_i += wi;
-                    debug_assert!(at < end, "row {r} has more neighbours than counted");
-                    // SAFETY: row r owns entries offsets[r]..offsets[r+1], and this
-                    // visit finds the same neighbours as the counting one (one predicate).
-                    unsafe {
-                        *cols.0.add(at) = j as u32;
-                        *vals.0.add(at) = a;
-                        *grads.0.add(at) = g;
+        loop {
+            self.offsets.clear();
+            self.offsets.push(0);
+            let mut total = 0;
+            for &c in &self.counts {
+                total += room(c);
+                self.offsets.push(total);
+            }
+            self.columns.resize(total, 0);
+            self.values.resize(total, 0.0);
+            self.gradients.resize(total, 0.0);
+            let (cols, vals, grads, dens) = (
+                Shared(self.columns.as_mut_ptr()),
+                Shared(self.values.as_mut_ptr()),
+                Shared(self.gradients.as_mut_ptr()),
+                Shared(self.number_density.as_mut_ptr()),
+            );
+            let offsets = &self.offsets;
+            let outgrown = AtomicBool::new(false);
+            self.diagonal
+                .par_iter_mut()
+                .zip(self.counts.par_iter_mut())
+                .enumerate()
+                .for_each(|(r, (diag, count))| {
+                    let (cols, vals, grads, dens) = (cols, vals, grads, dens);
+                    let i = entry(r);
+                    let (mut at, end) = (offsets[r], offsets[r + 1]);
+                    let hi = p.h[i];
+                    let mut n_i = k.w(0.0, hi);
+                    let mut m = 0u32;
+                    for_each_neighbour(p, grid, supports, gamma_k, i, |j, r2| {
+                        m += 1;
+                        if at == end {
+                            // no room left: counted only, for the second walk's layout
+                            return;
+                        }
+                        let dist = r2.sqrt();
+                        let (wi, dwi) = k.w_dw(dist, hi);
+                        let a = 0.5 * (wi + k.w(dist, p.h[j]));
+                        let g = if dist > 0.0 { dwi / dist } else { 0.0 };
+                        n_i += wi;
+                        // SAFETY: row r owns entries offsets[r]..offsets[r+1], and at < end
+                        unsafe {
+                            *cols.0.add(at) = j as u32;
+                            *vals.0.add(at) = a;
+                            *grads.0.add(at) = g;
+                        }
+                        at += 1;
+                    });
+                    if m as usize > end - offsets[r] {
+                        outgrown.store(true, Ordering::Relaxed);
                     }
-                    at += 1;
+                    *count = m;
+                    *diag = k.w(0.0, p.h[i]);
+                    // SAFETY: entry r belongs to this row alone
+                    unsafe { *dens.0.add(r) = n_i };
                 });
-                debug_assert_eq!(at, end, "row {r} has fewer neighbours than counted");
-                *diag = k.w(0.0, p.h[i]);
-                // SAFETY: entry r belongs to this row alone
-                unsafe { *dens.0.add(r) = n_i };
-            });
+            if !outgrown.into_inner() {
+                break;
+            }
+        }
+    }
+
+    /// The range of row `i`'s entries.
+    #[inline(always)]
+    fn entries(&self, i: usize) -> (usize, usize) {
+        let a = self.offsets[i];
+        (a, a + self.counts[i] as usize)
     }
 
     /// (Σ_{j≠i} A_ij x_j, A_ii) for row `i`, reading `x` through `read`.
     #[inline(always)]
     pub fn row(&self, i: usize, read: impl Fn(usize) -> f64) -> (f64, f64) {
-        let (a, b) = (self.offsets[i], self.offsets[i + 1]);
+        let (a, b) = self.entries(i);
         let mut s = 0.0;
         for e in a..b {
             s += self.values[e] * read(self.columns[e] as usize);
@@ -181,7 +217,8 @@ impl SparseRows {
         let (mut div, mut curl) = (0.0, [0.0; 3]);
         let mut count = 1u32;
         let hs2 = (pass.kernel.support_ratio() * p.h[i]).powi(2);
-        for e in self.offsets[i]..self.offsets[i + 1] {
+        let (a, b) = self.entries(i);
+        for e in a..b {
             let j = self.columns[e] as usize;
             let d = sub(&xi, &p.position[j]);
             if dot(&d, &d) >= hs2 {
