@@ -160,16 +160,8 @@ impl Settings for Config {
                     *p_inf = v.as_f64();
                 }
             }
-            "viscosity.alpha" | "conduction.alpha" => {
-                let value = match v {
-                    Value::Text(_) => scheme_own(name, self.scheme.info(), self.has_gravity()),
-                    _ => v.as_f64(),
-                };
-                match name {
-                    "viscosity.alpha" => self.viscosity.alpha = value,
-                    _ => self.conduction.alpha = value,
-                }
-            }
+            "viscosity.alpha" => self.viscosity.alpha = self.number_or_own(name, v),
+            "conduction.alpha" => self.conduction.alpha = self.number_or_own(name, v),
             "viscosity.beta" => self.viscosity.beta = v.as_f64(),
             // `auto` is on here; [`Config::from_settings`] turns it off in 1-D
             "viscosity.balsara" => self.viscosity.balsara = v.as_text() != "off",
@@ -221,6 +213,14 @@ pub fn scheme_own(name: &str, info: &SchemeInfo, gravity: bool) -> f64 {
 }
 
 impl Config {
+    /// The number `v` of a [`Default::SchemeOwn`] setting, or for `auto` the scheme's own.
+    fn number_or_own(&self, name: &str, v: &Value) -> f64 {
+        match v {
+            Value::Text(_) => scheme_own(name, self.scheme.info(), self.has_gravity()),
+            _ => v.as_f64(),
+        }
+    }
+
     /// The configuration of a `dim`-dimensional run from `(key, value)`
     /// settings: `section.key` for the engine's, `scheme.key` for the scheme's
     /// own; the rest keep their defaults. Keys are applied in the tables'
