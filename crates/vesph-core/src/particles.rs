@@ -56,6 +56,10 @@ pub struct FieldInfo {
     /// whether checkpoints hold it; a field that is not (a transient one) is
     /// rebuilt before it is read, and starts at its initial value on restore
     pub checkpointed: bool,
+    /// whether a failed step puts it back (the step's restore point holds
+    /// it): every field but those no step changes (`[fixed]`) and the
+    /// scratch that means nothing between steps (`[scratch]`)
+    pub restored: bool,
     /// the name a checkpoint written before the field was renamed uses
     pub legacy_name: Option<&'static str>,
 }
@@ -156,6 +160,12 @@ macro_rules! legacy_name {
     (transient) => {
         None
     };
+    (scratch) => {
+        None
+    };
+    (fixed) => {
+        None
+    };
     (was $old:literal) => {
         Some($old)
     };
@@ -164,6 +174,22 @@ macro_rules! legacy_name {
 /// Whether a field's options leave it in checkpoints.
 macro_rules! checkpointed {
     (transient) => {
+        false
+    };
+    (scratch) => {
+        false
+    };
+    ($($other:tt)*) => {
+        true
+    };
+}
+
+/// Whether a field's options leave it in the restore point of a step.
+macro_rules! restored {
+    (scratch) => {
+        false
+    };
+    (fixed) => {
         false
     };
     ($($other:tt)*) => {
@@ -180,6 +206,7 @@ macro_rules! field_info {
             scope: FieldScope::$scope,
             kind: <Vec<$t> as FieldStorage<D>>::TYPE,
             checkpointed: checkpointed!($($($opt)*)?),
+            restored: restored!($($($opt)*)?),
             legacy_name: legacy_name!($($($opt)*)?),
         }
     };
@@ -190,8 +217,11 @@ macro_rules! field_info {
 /// by-name access, and the macros `for_each_copied_field!` and
 /// `for_each_owned_field!` (every copied field but the shifted `position`,
 /// and every owned field). Each field is `name: type = initial value`,
-/// optionally followed by `, [was "old checkpoint name"]` or `, [transient]`
-/// (not in checkpoints). `$d` is a `$`, for the generated macros.
+/// optionally followed by `, [was "old checkpoint name"]`, `, [transient]`
+/// (not in checkpoints), `, [scratch]` (not in checkpoints, and meaningless
+/// between steps, so no restore point holds it) or `, [fixed]` (no step
+/// changes it, so no restore point holds it). `$d` is a `$`, for the
+/// generated macros.
 macro_rules! particle_fields {
     (
         $d:tt
@@ -238,27 +268,44 @@ macro_rules! particle_fields {
                 }
             }
 
-            /// Makes every field a copy of `other`'s, reusing this one's
-            /// storage (no allocation once it has held as many entries). Once
-            /// the storage suffices, the fields are copied side by side on the
-            /// current thread pool (allocating from several threads at once
-            /// would spread the arrays over the allocator's per-thread arenas).
-            pub fn copy_from(&mut self, other: &Self) {
-                self.n_owned = other.n_owned;
+            /// Saves into `saved` the owned entries of every field a step may
+            /// change ([`FieldInfo::restored`]): a step's restore point. It
+            /// reuses `saved`'s storage (no allocation once it has held as
+            /// many entries), and copies the fields side by side on the
+            /// current thread pool once the storage suffices (allocating from
+            /// several threads at once would spread the arrays over the
+            /// allocator's per-thread arenas). Ghosts are not saved: every
+            /// pass that reads them builds them first.
+            pub fn save_into(&self, saved: &mut Self) {
+                let n = self.n_owned;
+                saved.n_owned = n;
                 let fits = true
-                    $( && self.$sf.capacity() >= other.$sf.len() )*
-                    $( && self.$cf.capacity() >= other.$cf.len() )*
-                    $( && self.$of.capacity() >= other.$of.len() )*;
+                    $( && (!restored!($($($so)*)?) || saved.$sf.capacity() >= n) )*
+                    $( && (!restored!($($($co)*)?) || saved.$cf.capacity() >= n) )*
+                    $( && (!restored!($($($oo)*)?) || saved.$of.capacity() >= n) )*;
                 if !fits {
-                    $( self.$sf.clone_from(&other.$sf); )*
-                    $( self.$cf.clone_from(&other.$cf); )*
-                    $( self.$of.clone_from(&other.$of); )*
+                    $( if restored!($($($so)*)?) { save_owned(&mut saved.$sf, &self.$sf, n); } )*
+                    $( if restored!($($($co)*)?) { save_owned(&mut saved.$cf, &self.$cf, n); } )*
+                    $( if restored!($($($oo)*)?) { save_owned(&mut saved.$of, &self.$of, n); } )*
                     return;
                 }
                 rayon::scope(|s| {
-                    $( s.spawn(|_| self.$sf.clone_from(&other.$sf)); )*
-                    $( s.spawn(|_| self.$cf.clone_from(&other.$cf)); )*
-                    $( s.spawn(|_| self.$of.clone_from(&other.$of)); )*
+                    $( if restored!($($($so)*)?) { s.spawn(|_| save_owned(&mut saved.$sf, &self.$sf, n)); } )*
+                    $( if restored!($($($co)*)?) { s.spawn(|_| save_owned(&mut saved.$cf, &self.$cf, n)); } )*
+                    $( if restored!($($($oo)*)?) { s.spawn(|_| save_owned(&mut saved.$of, &self.$of, n)); } )*
+                });
+            }
+
+            /// Puts back what [`Self::save_into`] saved, and drops the ghosts
+            /// (the next pass builds them again). The owned particles must
+            /// be the ones saved: a step never adds, removes or reorders them.
+            pub fn restore_from(&mut self, saved: &Self) {
+                assert_eq!(self.n_owned, saved.n_owned, "a step changed the owned particles");
+                self.truncate_ghosts();
+                rayon::scope(|s| {
+                    $( if restored!($($($so)*)?) { s.spawn(|_| self.$sf.copy_from_slice(&saved.$sf)); } )*
+                    $( if restored!($($($co)*)?) { s.spawn(|_| self.$cf.copy_from_slice(&saved.$cf)); } )*
+                    $( if restored!($($($oo)*)?) { s.spawn(|_| self.$of.copy_from_slice(&saved.$of)); } )*
                 });
             }
 
@@ -301,6 +348,12 @@ macro_rules! particle_fields {
     };
 }
 
+/// Makes `to` a copy of the first `n` entries of `from`, reusing its storage.
+fn save_owned<T: Copy>(to: &mut Vec<T>, from: &[T], n: usize) {
+    to.clear();
+    to.extend_from_slice(&from[..n]);
+}
+
 /// Replaces `field` by `column` if it holds the field's type.
 fn replace<const D: usize, S: FieldStorage<D>>(
     field: &mut S,
@@ -318,11 +371,11 @@ particle_fields! {
     }
     copied {
         /// particle ID
-        id: u64 = 0;
+        id: u64 = 0, [fixed];
         /// velocity used by the force passes (the predicted full-step value)
         velocity: Vector<D> = [0.0; D];
         /// particle mass m
-        mass: f64 = 0.0;
+        mass: f64 = 0.0, [fixed];
         /// the extensive thermal energy U = m u (the specific u is U / m), as
         /// used by the force passes
         thermal_energy: f64 = 0.0, [was "energy"];
@@ -390,15 +443,15 @@ particle_fields! {
         evolved_rate: f64 = 0.0;
         /// a scheme's own scratch within one volume pass (`pa`: its first
         /// pressure estimate); meaningless between passes
-        scheme_scratch: f64 = 0.0, [transient];
+        scheme_scratch: f64 = 0.0, [scratch];
         // individual time steps (see `crate::timeline`)
         /// the step each particle may take next, from its CFL condition and the limiter (seconds)
         step_length: f64 = 0.0;
         /// start of the particle's current step on the integer timeline of the cycle
         /// (set for every particle when a cycle opens)
-        step_begin: u64 = 0, [transient];
+        step_begin: u64 = 0, [scratch];
         /// end of the particle's current step on the integer timeline of the cycle
-        step_end: u64 = 0, [transient];
+        step_end: u64 = 0, [scratch];
     }
 }
 

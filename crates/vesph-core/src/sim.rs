@@ -281,7 +281,9 @@ pub struct Simulation<const D: usize> {
 }
 
 /// What a step changes, saved before it starts so that a failed step changes
-/// nothing. The particles are copied into storage kept between steps.
+/// nothing. The owned particles' fields that a step may change
+/// ([`crate::particles::FieldInfo::restored`]) are copied into storage kept
+/// between steps; ghosts are not, since every pass builds its own.
 #[derive(Default)]
 struct RestorePoint<const D: usize> {
     parts: Particles<D>,
@@ -941,7 +943,7 @@ impl<const D: usize> Simulation<D> {
     /// Saves what a step changes (see [`RestorePoint`]).
     fn save_restore_point(&mut self) {
         let r = &mut self.restore_point;
-        self.pool.install(|| r.parts.copy_from(&self.parts));
+        self.pool.install(|| self.parts.save_into(&mut r.parts));
         (r.time, r.steps, r.dt_next) = (self.time, self.steps, self.dt_next);
         r.last_volume_report = self.last_volume_report;
         r.scheme_state = self.scheme.state();
@@ -953,7 +955,7 @@ impl<const D: usize> Simulation<D> {
     /// Puts back the state [`Self::save_restore_point`] saved.
     fn restore(&mut self) {
         let r = &mut self.restore_point;
-        self.pool.install(|| self.parts.copy_from(&r.parts));
+        self.pool.install(|| self.parts.restore_from(&r.parts));
         (self.time, self.steps, self.dt_next) = (r.time, r.steps, r.dt_next);
         self.last_volume_report = r.last_volume_report;
         self.scheme.set_state(&r.scheme_state);

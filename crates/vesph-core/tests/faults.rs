@@ -2,29 +2,39 @@
 
 mod common;
 
+use vesph_core::particles::{FieldRef, Particles};
+use vesph_core::scheme::SchemeChoice;
 use vesph_core::sim::{Config, Simulation};
 
-/// Every owned particle's position, velocity, thermal energy, h and volume, bit for bit.
+/// Every owned particle's every field but the scratch that means nothing
+/// between steps, bit for bit: those a failed step puts back
+/// (`FieldInfo::restored`), and the fixed ones it must not have changed.
 fn state(sim: &Simulation<2>) -> Vec<u64> {
     let p = &sim.parts;
+    let n = p.n_owned;
     let mut bits = Vec::new();
-    for i in 0..p.n_owned {
-        for k in 0..2 {
-            bits.push(p.position[i][k].to_bits());
-            bits.push(p.velocity[i][k].to_bits());
-        }
-        for v in [p.thermal_energy[i], p.h[i], p.volume[i], p.pressure[i]] {
-            bits.push(v.to_bits());
+    for f in Particles::<2>::FIELDS
+        .iter()
+        .filter(|f| f.restored || f.checkpointed)
+    {
+        match p.field(f.name).unwrap() {
+            FieldRef::Scalar(v) => bits.extend(v[..n].iter().map(|x| x.to_bits())),
+            FieldRef::Vector(v) => bits.extend(v[..n].iter().flatten().map(|x| x.to_bits())),
+            FieldRef::Id(v) => bits.extend(&v[..n]),
+            FieldRef::Count(v) => bits.extend(v[..n].iter().map(|&c| c as u64)),
         }
     }
     bits
 }
 
-#[test]
-fn a_failed_step_restores_the_state_before_it() {
-    // a fixed step far above the Courant limit drives the flow to a failure within a few steps
+/// Steps `scheme` with a fixed step far above the Courant limit, which
+/// drives the flow to a failure within a few steps, and checks that the
+/// failed step put every restored field back.
+fn check_failed_step_is_undone(scheme: SchemeChoice) {
+    let name = scheme.info().name;
     let ic = common::perturbed_lattice::<2>(12, 0.2, 0.8, 0.5, 3);
     let config = Config {
+        scheme,
         fixed_dt: Some(0.5),
         threads: 1,
         ..Config::default()
@@ -36,19 +46,36 @@ fn a_failed_step_restores_the_state_before_it() {
         match sim.step(f64::INFINITY) {
             Ok(_) => continue,
             Err(e) => {
-                assert_eq!(state(&sim), before, "the failed step changed the particles");
-                assert_eq!((sim.steps, sim.time), (steps, time));
+                assert!(
+                    state(&sim) == before,
+                    "{name}: the failed step changed the particles"
+                );
+                assert_eq!((sim.steps, sim.time), (steps, time), "{name}");
                 failed = Some((e.message, before));
                 break;
             }
         }
     }
-    let (message, before) = failed.expect("the oversized step must fail");
+    let (message, before) =
+        failed.unwrap_or_else(|| panic!("{name}: the oversized step must fail"));
     // the engine is still usable, and the same step fails the same way again
     let before_steps = sim.steps;
     let again = sim.step(f64::INFINITY).unwrap_err();
-    assert_eq!(again.message, message);
-    assert_eq!(state(&sim), before);
-    assert_eq!(sim.steps, before_steps);
-    assert!((0..sim.parts.n_owned).all(|i| sim.parts.thermal_energy[i] > 0.0));
+    assert_eq!(again.message, message, "{name}");
+    assert!(
+        state(&sim) == before,
+        "{name}: the second failure changed the particles"
+    );
+    assert_eq!(sim.steps, before_steps, "{name}");
+    assert!(
+        (0..sim.parts.n_owned).all(|i| sim.parts.thermal_energy[i] > 0.0),
+        "{name}"
+    );
+}
+
+#[test]
+fn a_failed_step_restores_the_state_before_it_for_every_scheme() {
+    for name in ["ssph", "disph", "pa", "volume"] {
+        check_failed_step_is_undone(SchemeChoice::from_name(name).unwrap());
+    }
 }
