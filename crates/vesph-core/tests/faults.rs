@@ -79,3 +79,54 @@ fn a_failed_step_restores_the_state_before_it_for_every_scheme() {
         check_failed_step_is_undone(SchemeChoice::from_name(name).unwrap());
     }
 }
+
+/// A step that fails part-way, undone, then taken again, gives the bits of the
+/// same step in a twin that never failed: what a failed step leaves out of its
+/// restore point (the ghosts, the fixed fields, the scratch) cannot matter.
+fn check_retry_matches_a_twin(scheme: SchemeChoice, individual_steps: bool) {
+    let name = scheme.info().name;
+    let ic = common::perturbed_lattice::<2>(12, 0.3, 0.4, 0.5, 5);
+    let config = Config {
+        scheme,
+        individual_steps,
+        threads: 1,
+        ..Config::default()
+    };
+    let mut sim = Simulation::<2>::new(ic.clone(), config.clone()).unwrap();
+    let mut twin = Simulation::<2>::new(ic, config).unwrap();
+    for _ in 0..3 {
+        sim.step(f64::INFINITY).unwrap();
+        twin.step(f64::INFINITY).unwrap();
+    }
+    // a viscosity β of NaN fails the force pass, after the drift and the volume pass
+    let beta = sim.config.viscosity.beta;
+    sim.config.viscosity.beta = f64::NAN;
+    let before = state(&sim);
+    let e = sim
+        .step(f64::INFINITY)
+        .expect_err("a NaN signal velocity must fail the step");
+    assert!(e.message.contains("not finite"), "{name}: {}", e.message);
+    assert!(
+        state(&sim) == before,
+        "{name}: the failed step changed the particles"
+    );
+    sim.config.viscosity.beta = beta;
+    for _ in 0..2 {
+        sim.step(f64::INFINITY).unwrap();
+        twin.step(f64::INFINITY).unwrap();
+    }
+    assert_eq!((sim.steps, sim.time), (twin.steps, twin.time), "{name}");
+    assert!(
+        state(&sim) == state(&twin),
+        "{name} (individual steps: {individual_steps}): the retried run left its twin"
+    );
+}
+
+#[test]
+fn a_retried_step_gives_the_bits_of_a_run_that_never_failed() {
+    for name in ["ssph", "disph", "pa", "volume"] {
+        for individual in [false, true] {
+            check_retry_matches_a_twin(SchemeChoice::from_name(name).unwrap(), individual);
+        }
+    }
+}
