@@ -216,10 +216,12 @@ def test_the_gravity_bench_measures_errors_against_direct_summation():
     from vesph import bench_gravity
 
     acc = bench_gravity.accuracy(800, 1)
-    rows = {r["criterion"]: r for r in acc["rows"]}
-    geometric = [rows[f"geometric theta = {t:g}"]["p99"] for t in bench_gravity.THETAS]
-    assert geometric == sorted(geometric) and geometric[0] < 1e-3   # wider angles, larger errors
+    for method in bench_gravity.METHODS:
+        rows = {r["criterion"]: r for r in acc["rows"] if r["method"] == method}
+        geometric = [rows[f"geometric theta = {t:g}"]["p99"] for t in bench_gravity.THETAS]
+        assert geometric == sorted(geometric) and geometric[0] < 1e-3, method  # wider angles, larger errors
     assert sum(r["default"] for r in acc["rows"]) == 2
     cost = bench_gravity.against_hydro(8, 1, steps=1)
     assert cost["n"] > 200 and cost["gravity_pass"] > 0 and cost["ratio"] == cost["gravity_pass"] / cost["hydro_step"]
-    assert "| relative alpha = 0.0005 (default) |" in bench_gravity.format_report(acc, cost)
+    assert set(cost["gravity_pass_by_method"]) == set(bench_gravity.METHODS)
+    assert "| fmm | relative alpha = 0.0005 (default) |" in bench_gravity.format_report(acc, cost)

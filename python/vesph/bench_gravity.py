@@ -5,9 +5,10 @@
    |a_tree - a_direct| / |a_direct| for each geometric opening angle θ, and for each tolerance α of
    the relative criterion (walked against the field of the geometric pass at the default θ, as a
    run's passes are walked against the last one), with the seconds per pass and the particles per
-   second per core.
-2. **Cost against hydro**: one gravity pass at the defaults against one disph hydro step, on the same
-   particles (an Evrard sphere), in one process.
+   second per core; for each `gravity.method` (fmm: cell-cell expansions above the groups; tree:
+   every group walks the whole tree).
+2. **Cost against hydro**: one gravity pass at the defaults, by each method, against one disph hydro
+   step, on the same particles (an Evrard sphere), in one process.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from .problems import selfgravity
 
 THETAS = (0.25, 0.35, 0.5, 0.7)
 ALPHAS = (2.5e-4, 5e-4, 1e-3, 2e-3)
+METHODS = ("fmm", "tree")
 
 
 def defaults() -> dict:
@@ -49,19 +51,24 @@ def accuracy(n: int, threads: int) -> dict:
     field = dict(g=1.0, softening=eps, threads=threads)
     exact, _, t_direct = _engine.gravity_field(x, m, opening_angle=0.0, **field)
     rows = []
-    for theta in THETAS:
-        acc, _, sec = _engine.gravity_field(x, m, opening_angle=theta, **field)
-        rows.append({"criterion": f"geometric theta = {theta:g}", "seconds": sec, **_errors(acc, exact)})
-    first, _, _ = _engine.gravity_field(x, m, opening_angle=d["gravity.opening_angle"], **field)
-    for alpha in ALPHAS:
-        acc, _, sec = _engine.gravity_field(x, m, opening_angle=d["gravity.opening_angle"],
-                                            force_accuracy=alpha, previous=first, **field)
-        rows.append({"criterion": f"relative alpha = {alpha:g}", "seconds": sec, **_errors(acc, exact)})
+    for method in METHODS:
+        for theta in THETAS:
+            acc, _, sec = _engine.gravity_field(x, m, opening_angle=theta, method=method, **field)
+            rows.append({"method": method, "criterion": f"geometric theta = {theta:g}", "seconds": sec,
+                         **_errors(acc, exact)})
+    first, _, _ = _engine.gravity_field(x, m, opening_angle=d["gravity.opening_angle"],
+                                        method=d["gravity.method"], **field)
+    for method in METHODS:
+        for alpha in ALPHAS:
+            acc, _, sec = _engine.gravity_field(x, m, opening_angle=d["gravity.opening_angle"], method=method,
+                                                force_accuracy=alpha, previous=first, **field)
+            rows.append({"method": method, "criterion": f"relative alpha = {alpha:g}", "seconds": sec,
+                         **_errors(acc, exact)})
     cores = threads or _cores()
     for r in rows:
         r["particles_per_s_per_core"] = n / (r["seconds"] * cores)
-        r["default"] = r["criterion"] in (f"geometric theta = {d['gravity.opening_angle']:g}",
-                                          f"relative alpha = {d['gravity.force_accuracy']:g}")
+        r["default"] = r["method"] == d["gravity.method"] and r["criterion"] in (
+            f"geometric theta = {d['gravity.opening_angle']:g}", f"relative alpha = {d['gravity.force_accuracy']:g}")
     return {"n": n, "threads": threads, "softening": eps, "direct_seconds": t_direct, "rows": rows}
 
 
@@ -73,16 +80,20 @@ def _cores() -> int:
 
 def against_hydro(resolution: int, threads: int, steps: int = 2) -> dict:
     """Seconds of one gravity pass at the defaults (the relative criterion, against the first pass's
-    field) and of one disph hydro step without gravity, on the Evrard sphere at `resolution`."""
+    field), by each method, and of one disph hydro step without gravity, on the Evrard sphere at
+    `resolution`; the ratio is the default method's."""
     from .simulation import Simulation
 
     p = selfgravity.evrard(resolution=resolution)
     d = defaults()
     field = dict(g=1.0, softening=selfgravity.SOFTENING, threads=threads)
     first, _, t_first = _engine.gravity_field(p.positions, p.masses, opening_angle=d["gravity.opening_angle"],
-                                              **field)
-    _, _, t_pass = _engine.gravity_field(p.positions, p.masses, opening_angle=d["gravity.opening_angle"],
-                                         force_accuracy=d["gravity.force_accuracy"], previous=first, **field)
+                                              method=d["gravity.method"], **field)
+    t_pass = {}
+    for method in METHODS:
+        _, _, t_pass[method] = _engine.gravity_field(p.positions, p.masses, opening_angle=d["gravity.opening_angle"],
+                                                     force_accuracy=d["gravity.force_accuracy"], previous=first,
+                                                     method=method, **field)
     sim = Simulation(p.positions, p.velocities, p.masses, p.internal_energies, box=(p.box_lo, p.box_hi),
                      periodic=False, **{"hydro.gamma": p.gamma, "scheme.name": "disph", "run.threads": threads})
     sim.step()  # the first step, unmeasured
@@ -90,21 +101,25 @@ def against_hydro(resolution: int, threads: int, steps: int = 2) -> dict:
     for _ in range(steps):
         sim.step()
     t_hydro = (time.perf_counter() - clock) / steps
-    return {"n": len(p.masses), "threads": threads, "gravity_first_pass": t_first, "gravity_pass": t_pass,
-            "hydro_step": t_hydro, "ratio": t_pass / t_hydro}
+    default = t_pass[d["gravity.method"]]
+    return {"n": len(p.masses), "threads": threads, "method": d["gravity.method"], "gravity_first_pass": t_first,
+            "gravity_pass": default, "gravity_pass_by_method": t_pass, "hydro_step": t_hydro,
+            "ratio": default / t_hydro}
 
 
 def format_report(acc: dict, cost: dict) -> str:
     lines = [f"Plummer sphere, N = {acc['n']}, softening {acc['softening']}, {acc['threads'] or 'all'} threads; "
              f"direct summation {acc['direct_seconds']:.2f} s",
              "",
-             "| criterion | median error | 99th percentile | largest | s per pass | particles/s/core |",
-             "|---|---|---|---|---|---|"]
+             "| method | criterion | median error | 99th percentile | largest | s per pass | particles/s/core |",
+             "|---|---|---|---|---|---|---|"]
     for r in acc["rows"]:
         mark = " (default)" if r["default"] else ""
-        lines.append(f"| {r['criterion']}{mark} | {r['median']:.2e} | {r['p99']:.2e} | {r['max']:.2e} | "
-                     f"{r['seconds']:.3f} | {r['particles_per_s_per_core']:.3g} |")
+        lines.append(f"| {r['method']} | {r['criterion']}{mark} | {r['median']:.2e} | {r['p99']:.2e} | "
+                     f"{r['max']:.2e} | {r['seconds']:.3f} | {r['particles_per_s_per_core']:.3g} |")
+    others = ", ".join(f"{m} {t:.3f} s" for m, t in cost["gravity_pass_by_method"].items() if m != cost["method"])
     lines += ["", f"Evrard sphere, N = {cost['n']}, {cost['threads'] or 'all'} threads: one gravity pass "
-              f"{cost['gravity_pass']:.3f} s (the first, geometric, {cost['gravity_first_pass']:.3f} s), one disph "
-              f"hydro step {cost['hydro_step']:.3f} s: gravity / hydro = {cost['ratio']:.2f}"]
+              f"{cost['gravity_pass']:.3f} s by {cost['method']} ({others}; the first, geometric, "
+              f"{cost['gravity_first_pass']:.3f} s), one disph hydro step {cost['hydro_step']:.3f} s: "
+              f"gravity / hydro = {cost['ratio']:.2f}"]
     return "\n".join(lines)

@@ -1,14 +1,23 @@
 //! Self-gravity and external potentials.
 //!
-//! Self-gravity is a Barnes & Hut (1986) tree: an octree (2^D children a
-//! node) over the owned particles, with each node's mass, centre of mass
-//! and traceless quadrupole about it. The walk is per *group*, the nodes of
-//! at most [`GROUP_SIZE`] particles: one walk builds the group's interaction
-//! list (the nodes it accepts, the leaves it opens), which every particle of
-//! the group then sums in the list's order. Each particle's sum is thus a
-//! fixed sequence of operations, whatever the threads: the same bits on any
-//! thread count. The accepted nodes are summed in single precision about the
-//! group's centre ([`multipoles`]); the opened leaves in double.
+//! Self-gravity is an octree (2^D children a node, none with a single
+//! child) over the owned particles, with each node's mass, centre of mass
+//! and traceless quadrupole about it. By default (`gravity.method: fmm`,
+//! [`Tree::descend`]) the far field reaches the particles through cell–cell
+//! expansions, a one-sided fast multipole method after Dehnen (2002): the
+//! sink tree is descended from the root, and each node takes the source
+//! nodes far enough from all of its particles into a Taylor series about
+//! its centre of mass ([`Local`]), which its children inherit. What is left
+//! reaches the *groups*, the nodes of at most [`GROUP_SIZE`] particles, as in
+//! a Barnes & Hut (1986) tree walk (`gravity.method: tree` walks every group
+//! from the roots): one walk builds the group's interaction list (the nodes
+//! it accepts, the leaves it opens), which every particle of the group then
+//! sums in the list's order, with the series at its position. Each
+//! particle's sum is thus a fixed sequence of operations, whatever the
+//! threads: the same bits on any thread count. The accepted nodes and the
+//! opened leaves' particles beyond the softening are summed in single
+//! precision about the group's centre ([`multipoles`], [`newtonian_sse`]);
+//! the pairs within the softening, the series and the totals in double.
 //!
 //! **Opening criterion.** A node of centre of mass c, whose particles lie
 //! within b_max of c, is accepted for a whole group when its distance from
@@ -22,8 +31,9 @@
 //! distribution of support H_ε = 2.8 ε, Newtonian beyond H_ε, and −G m / ε
 //! at r = 0 (ε is the Plummer-equivalent softening, `gravity.softening`).
 //! The pair potential is symmetric, so the direct sum conserves momentum to
-//! round-off; the tree's accepted multipoles break the symmetry at the level
-//! of the force error (Barnes–Hut, not a fast multipole method).
+//! round-off; the accepted multipoles and expansions break the symmetry at
+//! the level of the force error (the expansions are one-sided: a sink takes
+//! a source's field, but the source does not take the sink's).
 //!
 //! **Potential energy.** Each particle's potential φ_i is its self-gravity
 //! potential plus the external one; the total is ½ Σ m_i φ_self,i + Σ m_i
@@ -41,6 +51,12 @@ pub const LEAF_SIZE: usize = 16;
 /// Particles per group: the nodes of at most this many (whose parent has
 /// more) share one walk and one interaction list.
 pub const GROUP_SIZE: usize = 32;
+
+/// Particles per node with a shared list: below the cell–cell expansions
+/// ([`Tree::descend`]), a node of at most this many particles sums the
+/// sources its box accepts whole for every particle under it, so that its
+/// groups need not walk them each.
+const SHARED_LIST_SIZE: usize = 8 * GROUP_SIZE;
 
 /// The deepest node: particles closer than 2^-MAX_DEPTH of the root's size
 /// share a leaf, however many they are.
@@ -66,6 +82,9 @@ pub struct GravitySettings {
     pub force_accuracy: f64,
     /// η of the step criterion Δt ≤ (2 η ε / |a|)^(1/2)
     pub eta: f64,
+    /// cell–cell expansions above the groups (`gravity.method: fmm`), or
+    /// the groups' walks alone (`tree`)
+    pub expansions: bool,
 }
 
 /// An external potential's form.
@@ -201,20 +220,18 @@ pub enum Opening<'a, const D: usize> {
 /// series converges slowly (Springel 2005 adds a similar geometric guard).
 pub const RELATIVE_THETA_MAX: f64 = 0.7;
 
-/// One node of the tree.
+/// One node of the tree: what a walk tests, in one cache line (the
+/// quadrupole and the bounding box, which only an accepted node and a group
+/// need, are apart, in [`Shape`]).
 #[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
 struct Node<const D: usize> {
     /// centre of mass
     com: Vector<D>,
     /// total mass
     mass: f64,
-    /// traceless quadrupole Σ m (3 x xᵀ − x² I) about `com`
-    quad: [[f64; D]; D],
     /// the largest distance of a member from `com`
     b_max: f64,
-    /// the members' bounding box
-    lo: Vector<D>,
-    hi: Vector<D>,
     /// the members: tree slots `start..start + count`
     start: u32,
     count: u32,
@@ -227,11 +244,22 @@ struct Node<const D: usize> {
     whole: bool,
 }
 
+/// The rest of a node: its traceless quadrupole Σ m (3 x xᵀ − x² I) about
+/// its centre of mass, and its members' bounding box (in an essential tree,
+/// the centre of mass, the box not being sent).
+#[derive(Clone, Copy, Debug)]
+struct Shape<const D: usize> {
+    quad: [[f64; D]; D],
+    lo: Vector<D>,
+    hi: Vector<D>,
+}
+
 /// The tree over a set of particles, with its scratch kept between builds.
 #[derive(Default)]
 pub struct Tree<const D: usize> {
-    /// the nodes in depth-first order (the root first)
+    /// the nodes in depth-first order (the root first), and their shapes
     nodes: Vec<Node<D>>,
+    shapes: Vec<Shape<D>>,
     /// the particle of each tree slot
     order: Vec<u32>,
     /// the positions and masses in slot order
@@ -244,6 +272,14 @@ pub struct Tree<const D: usize> {
     out: Vec<(Vector<D>, f64)>,
     /// the other ranks' essential trees, from the last [`Self::share`]
     remote: Forest<D>,
+    /// whether the walk adds cell–cell expansions above the groups (3-D;
+    /// `gravity.method: fmm`, [`Self::descend`]), or walks every group from
+    /// the roots (`tree`)
+    pub expansions: bool,
+    /// per node, from the last walk: the smallest previous |a| of its
+    /// members, and whether one of them is wanted
+    node_a_min: Vec<f64>,
+    node_wanted: Vec<bool>,
 }
 
 impl<const D: usize> Tree<D> {
@@ -251,6 +287,7 @@ impl<const D: usize> Tree<D> {
     pub fn build(&mut self, positions: &[Vector<D>], masses: &[f64]) {
         let n = masses.len();
         self.nodes.clear();
+        self.shapes.clear();
         self.groups.clear();
         self.order.clear();
         self.order.extend(0..n as u32);
@@ -306,27 +343,46 @@ impl<const D: usize> Tree<D> {
         self.nodes.push(Node {
             com: [0.0; D],
             mass: 0.0,
-            quad: [[0.0; D]; D],
             b_max: 0.0,
-            lo: [0.0; D],
-            hi: [0.0; D],
             start: start as u32,
             count: count as u32,
             next: 0,
             leaf: true,
             whole: false,
         });
+        self.shapes.push(Shape {
+            quad: [[0.0; D]; D],
+            lo: [0.0; D],
+            hi: [0.0; D],
+        });
         if count <= LEAF_SIZE || depth >= MAX_DEPTH {
             self.leaf_moments(index, positions, masses);
         } else {
             // counting sort of the members into the 2^D octants
-            let octant = |x: &Vector<D>| {
-                (0..D).fold(0usize, |o, k| o | (((x[k] >= centre[k]) as usize) << k))
+            // the cube shrinks while every member is in one octant, so that
+            // no node has a single child (a walk would open each of a chain)
+            let (mut centre, mut half, mut depth) = (centre, half, depth);
+            let mut counts;
+            let octant = loop {
+                let octant = move |x: &Vector<D>| {
+                    (0..D).fold(0usize, |o, k| o | (((x[k] >= centre[k]) as usize) << k))
+                };
+                counts = [0usize; 8];
+                for s in start..start + count {
+                    counts[octant(&positions[self.order[s] as usize])] += 1;
+                }
+                let Some(o) = counts.iter().position(|&c| c == count) else {
+                    break octant;
+                };
+                if depth >= MAX_DEPTH {
+                    break octant;
+                }
+                for k in 0..D {
+                    centre[k] += if (o >> k) & 1 == 1 { 0.5 } else { -0.5 } * half;
+                }
+                half *= 0.5;
+                depth += 1;
             };
-            let mut counts = [0usize; 8];
-            for s in start..start + count {
-                counts[octant(&positions[self.order[s] as usize])] += 1;
-            }
             let mut offsets = [0usize; 8];
             let mut acc = start;
             for o in 0..(1 << D) {
@@ -398,8 +454,8 @@ impl<const D: usize> Tree<D> {
             b_max = b_max.max(dot(&d, &d).sqrt());
         }
         let node = &mut self.nodes[index];
-        (node.mass, node.com, node.quad, node.b_max, node.lo, node.hi) =
-            (mass, com, quad, b_max, lo, hi);
+        (node.mass, node.com, node.b_max) = (mass, com, b_max);
+        self.shapes[index] = Shape { quad, lo, hi };
     }
 
     /// An inner node's moments from its children's (the parallel-axis theorem
@@ -408,12 +464,12 @@ impl<const D: usize> Tree<D> {
         let (mut mass, mut com) = (0.0, [0.0; D]);
         let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
         for &c in children {
-            let ch = &self.nodes[c];
+            let (ch, shape) = (&self.nodes[c], &self.shapes[c]);
             mass += ch.mass;
             for k in 0..D {
                 com[k] += ch.mass * ch.com[k];
-                lo[k] = lo[k].min(ch.lo[k]);
-                hi[k] = hi[k].max(ch.hi[k]);
+                lo[k] = lo[k].min(shape.lo[k]);
+                hi[k] = hi[k].max(shape.hi[k]);
             }
         }
         for c in com.iter_mut() {
@@ -426,7 +482,7 @@ impl<const D: usize> Tree<D> {
             let d = sub(&ch.com, &com);
             for a in 0..D {
                 for b in 0..D {
-                    quad[a][b] += ch.quad[a][b];
+                    quad[a][b] += self.shapes[c].quad[a][b];
                 }
             }
             add_quadrupole(&mut quad, ch.mass, &d);
@@ -438,8 +494,9 @@ impl<const D: usize> Tree<D> {
             let e = (com[k] - lo[k]).max(hi[k] - com[k]);
             corner += e * e;
         }
+        self.shapes[index] = Shape { quad, lo, hi };
         let node = &mut self.nodes[index];
-        (node.mass, node.com, node.quad, node.lo, node.hi) = (mass, com, quad, lo, hi);
+        (node.mass, node.com) = (mass, com);
         node.b_max = b_max.min(corner.sqrt());
         node.leaf = false;
     }
@@ -459,6 +516,20 @@ impl<const D: usize> Tree<D> {
         let n = self.order.len();
         let mut results = std::mem::take(&mut self.out);
         results.resize(n, ([0.0; D], 0.0));
+        let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
+        let roots = self.roots();
+        if D == 3 && self.expansions && !self.nodes.is_empty() {
+            self.summarise_nodes(opening, wanted);
+            let ctx = Descent {
+                g,
+                support,
+                opening,
+                wanted,
+            };
+            self.descend(0, Local::default(), &roots, &[], &mut results, &ctx);
+            self.out = results;
+            return;
+        }
         // one output slice per group (the groups tile the slots in order)
         let mut slices = Vec::with_capacity(self.groups.len());
         let mut rest = &mut results[..];
@@ -468,7 +539,6 @@ impl<const D: usize> Tree<D> {
             rest = tail;
         }
         let tree = &*self;
-        let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
         slices
             .into_par_iter()
             .zip(tree.groups.par_iter())
@@ -479,7 +549,7 @@ impl<const D: usize> Tree<D> {
                 if !(start..start + out.len()).any(active) {
                     return;
                 }
-                tree.interaction_list(group, g, support, opening, list);
+                tree.interaction_list(gr as usize, g, support, opening, &roots, list);
                 for (k, o) in out.iter_mut().enumerate() {
                     if active(start + k) {
                         let (mut a, phi) = tree.sum_at(start + k, support, list);
@@ -510,52 +580,163 @@ impl<const D: usize> Tree<D> {
 
     /// A group's interaction list: the nodes it accepts, copied into `list`'s
     /// columns, and the leaves it opens, as runs of slots (neighbouring
-    /// leaves merged), in the walk's order; then the same over the other
-    /// ranks' essential trees ([`Self::import`]).
+    /// leaves merged), from the walk of each subtree of `sources` in turn
+    /// ([`Source`]: this rank's tree and the other ranks' essential trees,
+    /// [`Self::import`]), in the walk's order.
     fn interaction_list(
         &self,
-        group: &Node<D>,
+        gr: usize,
         g: f64,
         support: f64,
         opening: Opening<'_, D>,
+        sources: &[u32],
         list: &mut Interactions,
     ) {
-        let centre: Vector<D> = std::array::from_fn(|k| 0.5 * (group.lo[k] + group.hi[k]));
+        let (group, shape) = (&self.nodes[gr], &self.shapes[gr]);
+        let centre: Vector<D> = std::array::from_fn(|k| 0.5 * (shape.lo[k] + shape.hi[k]));
         list.clear(&centre);
         let members = &self.order[group.start as usize..(group.start + group.count) as usize];
         let a_min = match opening {
             Opening::Geometric(_) => 0.0,
-            Opening::Relative { previous, .. } => members
-                .iter()
-                .fold(f64::INFINITY, |a, &i| {
-                    let p = &previous[i as usize];
-                    a.min(dot(p, p))
-                })
-                .sqrt(),
+            Opening::Relative { previous, .. } => smallest_acceleration(previous, members),
         };
         let test = Acceptance::new(opening, g, support, a_min);
-        let accepts = |node: &Node<D>| test.accepts(node, &group.lo, &group.hi);
-        walk_nodes(&self.nodes, accepts, |_, node, verdict| match verdict {
-            Verdict::Whole => list.accept(node),
-            Verdict::OpenedLeaf => list.open(node.start, node.count),
-            Verdict::Opened => {}
-        });
-        walk_nodes(&self.remote.nodes, accepts, |_, node, verdict| {
-            // a node sent whole passes every test of the boxes it was sent
-            // for, and so every group's test in them ([`Self::export_boxes`]):
-            // the multipole is all there is of it
-            debug_assert!(
-                verdict == Verdict::Whole || !node.whole,
-                "an essential tree lacks members"
-            );
-            match verdict {
-                Verdict::Whole => list.accept(node),
-                Verdict::OpenedLeaf if node.whole => list.accept(node),
-                Verdict::OpenedLeaf => list.open_remote(node.start, node.count),
-                Verdict::Opened => {}
+        let accepts = |node: &Node<D>| test.accepts(node, &shape.lo, &shape.hi);
+        for &source in sources {
+            let (i, remote) = Source::split(source);
+            if !remote {
+                let end = self.nodes[i].next as usize;
+                walk_subtree(
+                    &self.nodes,
+                    i,
+                    end,
+                    accepts,
+                    |j, node, verdict| match verdict {
+                        Verdict::Whole => list.accept(node, &self.shapes[j].quad),
+                        Verdict::OpenedLeaf => list.open(node.start, node.count),
+                        Verdict::Opened => {}
+                    },
+                );
+                continue;
             }
-        });
+            let (nodes, end) = (&self.remote.nodes, self.remote.nodes[i].next as usize);
+            let shapes = &self.remote.shapes;
+            walk_subtree(nodes, i, end, accepts, |j, node, verdict| {
+                // a node sent whole passes every test of the boxes it was sent
+                // for, and so every group's test in them ([`Self::export_boxes`]):
+                // the multipole is all there is of it
+                debug_assert!(
+                    verdict == Verdict::Whole || !node.whole,
+                    "an essential tree lacks members"
+                );
+                match verdict {
+                    Verdict::Whole => list.accept(node, &shapes[j].quad),
+                    Verdict::OpenedLeaf if node.whole => list.accept(node, &shapes[j].quad),
+                    Verdict::OpenedLeaf => list.open_remote(node.start, node.count),
+                    Verdict::Opened => {}
+                }
+            });
+        }
         list.finish(D);
+        if D == 3 {
+            self.gather_particles(list);
+        }
+    }
+
+    /// The roots of every tree the walk sums: this rank's, then the other
+    /// ranks' essential trees in rank order ([`Source`]).
+    fn roots(&self) -> Vec<u32> {
+        let mut roots = vec![];
+        if !self.nodes.is_empty() {
+            roots.push(Source::local(0));
+        }
+        let mut r = 0;
+        while r < self.remote.nodes.len() {
+            roots.push(Source::remote(r));
+            r = self.remote.nodes[r].next as usize;
+        }
+        roots
+    }
+
+    /// Copies the particles of `list`'s opened leaves into its `near`
+    /// columns, relative to its origin, in single precision (3-D).
+    fn gather_particles(&self, list: &mut Interactions) {
+        let Interactions {
+            origin,
+            runs,
+            remote_runs,
+            near,
+            near_source,
+            ..
+        } = list;
+        let mut add = |x: &Vector<D>, m: f64, source: u32| {
+            for k in 0..3 {
+                near[k].push((x[k] - origin[k]) as f32);
+            }
+            near[3].push(m as f32);
+            near_source.push(source);
+        };
+        for &(start, end) in runs.iter() {
+            for t in start as usize..end as usize {
+                add(&self.pos[t], self.mass[t], Source::local(t));
+            }
+        }
+        for &(start, end) in remote_runs.iter() {
+            for t in start as usize..end as usize {
+                add(&self.remote.pos[t], self.remote.mass[t], Source::remote(t));
+            }
+        }
+        while !near[3].len().is_multiple_of(LANES) {
+            for (k, c) in near.iter_mut().enumerate() {
+                c.push(if k < 3 { FAR_AWAY } else { 0.0 });
+            }
+            near_source.push(u32::MAX);
+        }
+    }
+
+    /// (acceleration, potential) per unit G at slot s from the particles of
+    /// `list`'s opened leaves (3-D): Newtonian in single precision
+    /// ([`newtonian_sse`]) for every pair beyond the softening's support,
+    /// then the pairs within it (but slot s itself) in double precision, in
+    /// the order of the list.
+    #[cfg(target_arch = "x86_64")]
+    fn near_at(&self, s: usize, support: f64, list: &Interactions) -> (Vector<D>, f64) {
+        let x = &self.pos[s];
+        let rel: [f32; 3] = std::array::from_fn(|k| (x[k] - list.origin[k]) as f32);
+        let h2 = (support * support) as f32;
+        let inv_support = 1.0 / support;
+        let (mut acc, mut phi) = ([0.0; D], 0.0);
+        let near_pair = |i: usize, acc: &mut Vector<D>, phi: &mut f64| {
+            let (t, remote) = Source::split(list.near_source[i]);
+            let (y, m) = if remote {
+                (&self.remote.pos[t], self.remote.mass[t])
+            } else if t == s {
+                return;
+            } else {
+                (&self.pos[t], self.mass[t])
+            };
+            let r = sub(x, y);
+            let (f, p) = softened(dot(&r, &r), support, inv_support);
+            *phi += m * p;
+            for k in 0..D {
+                acc[k] -= m * f * r[k];
+            }
+        };
+        let (a, p) = newtonian_sse(rel, h2, &list.near, |i| near_pair(i, &mut acc, &mut phi));
+        for k in 0..D {
+            acc[k] += a[k];
+        }
+        (acc, phi + p)
+    }
+
+    /// (acceleration, potential) per unit G at slot s from the accepted
+    /// nodes of `list`: φ = -M/r - ½ rᵀQr / r⁵, a = -∇φ, in single precision
+    /// about the list's origin.
+    #[inline]
+    fn far_at(&self, s: usize, list: &Interactions) -> (Vector<D>, f64) {
+        let x = &self.pos[s];
+        let rel: [f32; D] = std::array::from_fn(|k| (x[k] - list.origin[k]) as f32);
+        multipoles(&rel, &list.columns)
     }
 
     /// (acceleration, potential) per unit G at slot s from a group's list.
@@ -564,17 +745,19 @@ impl<const D: usize> Tree<D> {
         let x = self.pos[s];
         let mut acc = [0.0; D];
         let mut phi = 0.0;
-        // the accepted nodes: φ = -M/r - ½ rᵀQr / r⁵, a = -∇φ, in single
-        // precision about the group's centre
-        let mut rel = [0.0f32; D];
-        for k in 0..D {
-            rel[k] = (x[k] - list.origin[k]) as f32;
-        }
-        let (far, far_phi) = multipoles(&rel, &list.columns);
+        let (far, far_phi) = self.far_at(s, list);
         for k in 0..D {
             acc[k] += far[k];
         }
         phi += far_phi;
+        #[cfg(target_arch = "x86_64")]
+        if D == 3 {
+            let (a, p) = self.near_at(s, support, list);
+            for k in 0..D {
+                acc[k] += a[k];
+            }
+            return (acc, phi + p);
+        }
         // the opened leaves, this rank's and the other ranks'
         add_particles(
             &x, s, &self.pos, &self.mass, &list.runs, support, &mut acc, &mut phi,
@@ -595,8 +778,325 @@ impl<const D: usize> Tree<D> {
     }
 }
 
-/// Accepted nodes summed at once: the single-precision lanes of one SSE register.
-const LANES: usize = 4;
+/// What [`Tree::descend`] needs besides the tree.
+struct Descent<'a, const D: usize> {
+    g: f64,
+    support: f64,
+    opening: Opening<'a, D>,
+    wanted: Option<&'a [bool]>,
+}
+
+impl<const D: usize> Tree<D> {
+    /// Per node, the smallest previous |a| of its members (the relative
+    /// criterion's, as [`Self::interaction_list`] takes it for a group) and
+    /// whether a member is wanted: children before parents, so each is
+    /// folded from its children's.
+    fn summarise_nodes(&mut self, opening: Opening<'_, D>, wanted: Option<&[bool]>) {
+        let n = self.nodes.len();
+        self.node_a_min.resize(n, 0.0);
+        self.node_wanted.resize(n, false);
+        for i in (0..n).rev() {
+            let node = &self.nodes[i];
+            let (a_min, any) = if node.leaf {
+                let members = &self.order[node.start as usize..(node.start + node.count) as usize];
+                let a_min = match opening {
+                    Opening::Geometric(_) => 0.0,
+                    Opening::Relative { previous, .. } => smallest_acceleration(previous, members),
+                };
+                let any = wanted.is_none_or(|w| members.iter().any(|&m| w[m as usize]));
+                (a_min, any)
+            } else {
+                let (mut a_min, mut any, mut c) = (f64::INFINITY, false, i + 1);
+                while c < node.next as usize {
+                    a_min = a_min.min(self.node_a_min[c]);
+                    any |= self.node_wanted[c];
+                    c = self.nodes[c].next as usize;
+                }
+                (a_min, any)
+            };
+            self.node_a_min[i] = a_min;
+            self.node_wanted[i] = any;
+        }
+    }
+
+    /// The walk with cell–cell expansions (3-D; a one-sided fast multipole
+    /// method in the manner of Dehnen 2002, descending the sink tree): node
+    /// `a` receives `local`, its ancestors' far field as a Taylor series about
+    /// its centre of mass; `sources`, the source nodes its parent left
+    /// undecided; and `ancestors`, the lists of nodes its ancestors' boxes
+    /// accepted whole. Each source is, in turn:
+    /// - accepted for a cell–cell expansion ([`Acceptance::accepts_cell`]):
+    ///   its multipole joins the series ([`Local::add_source`]);
+    /// - else, if it is larger than `a` and an inner node of this rank's
+    ///   tree, opened: its children are tested in turn;
+    /// - else, in a node of at most [`SHARED_LIST_SIZE`] particles whose box
+    ///   the group test accepts it for, added to `a`'s list, which every
+    ///   particle below sums ([`Self::far_at`]), as each group would have;
+    /// - else left to `a`'s children.
+    ///
+    /// A group sums what it receives ([`Self::sum_group`]). Every particle's
+    /// sum is a fixed sequence of operations, on any thread count. `out`
+    /// holds the results of `a`'s slots.
+    #[allow(clippy::too_many_arguments)]
+    fn descend(
+        &self,
+        a: usize,
+        local: Local,
+        sources: &[u32],
+        ancestors: &[&Interactions],
+        out: &mut [(Vector<D>, f64)],
+        ctx: &Descent<'_, D>,
+    ) {
+        if !self.node_wanted[a] {
+            return;
+        }
+        let (node, shape) = (&self.nodes[a], &self.shapes[a]);
+        if node.count as usize <= GROUP_SIZE || node.leaf {
+            self.sum_group(a, &local, sources, ancestors, out, ctx);
+            return;
+        }
+        let centre = to3(&node.com);
+        let test = Acceptance::new(ctx.opening, ctx.g, ctx.support, self.node_a_min[a]);
+        let mut local = local;
+        let mut pending = sources.to_vec();
+        let mut left = Vec::with_capacity(pending.len());
+        let mut shared = Interactions::default();
+        let box_centre: Vector<D> = std::array::from_fn(|k| 0.5 * (shape.lo[k] + shape.hi[k]));
+        shared.clear(&box_centre);
+        let mut i = 0;
+        while i < pending.len() {
+            let source = pending[i];
+            i += 1;
+            let (b, remote) = Source::split(source);
+            let (other, other_shape) = if remote {
+                (&self.remote.nodes[b], &self.remote.shapes[b])
+            } else {
+                (&self.nodes[b], &self.shapes[b])
+            };
+            if test.accepts_cell(node, other) {
+                let c = to3(&other.com);
+                local.add_source(
+                    std::array::from_fn(|k| centre[k] - c[k]),
+                    other.mass,
+                    &quad3(&other_shape.quad),
+                );
+            } else if !(remote || other.leaf || other.b_max <= node.b_max) {
+                // (an essential tree's nodes are never opened here: the
+                // groups walk them as the other ranks sent them for)
+                let mut c = b + 1;
+                while c < other.next as usize {
+                    pending.push(Source::local(c));
+                    c = self.nodes[c].next as usize;
+                }
+            } else if node.count as usize <= SHARED_LIST_SIZE
+                && test.accepts(other, &shape.lo, &shape.hi)
+            {
+                shared.accept(other, &other_shape.quad);
+            } else {
+                left.push(source);
+            }
+        }
+        shared.finish(D);
+        let mut below = ancestors.to_vec();
+        if !shared.columns[D].is_empty() {
+            below.push(&shared);
+        }
+        let mut children = Vec::with_capacity(1 << D);
+        let mut rest = out;
+        let mut c = a + 1;
+        while c < node.next as usize {
+            let child = &self.nodes[c];
+            let (mine, tail) = rest.split_at_mut(child.count as usize);
+            children.push((c, mine));
+            rest = tail;
+            c = child.next as usize;
+        }
+        children.into_par_iter().for_each(|(c, out)| {
+            let to = to3(&self.nodes[c].com);
+            let shifted = local.shifted(std::array::from_fn(|k| to[k] - centre[k]));
+            self.descend(c, shifted, &left, &below, out, ctx);
+        });
+    }
+
+    /// [`Self::descend`] at group `a`: its list from the walk of `sources`
+    /// ([`Self::interaction_list`]), then, for each wanted particle, that
+    /// list, the `ancestors`' lists and the series `local` at its position.
+    fn sum_group(
+        &self,
+        a: usize,
+        local: &Local,
+        sources: &[u32],
+        ancestors: &[&Interactions],
+        out: &mut [(Vector<D>, f64)],
+        ctx: &Descent<'_, D>,
+    ) {
+        let node = &self.nodes[a];
+        let centre = to3(&node.com);
+        GROUP_LIST.with_borrow_mut(|list| {
+            self.interaction_list(a, ctx.g, ctx.support, ctx.opening, sources, list);
+            let start = node.start as usize;
+            for (k, o) in out.iter_mut().enumerate() {
+                let s = start + k;
+                if !ctx.wanted.is_none_or(|w| w[self.order[s] as usize]) {
+                    continue;
+                }
+                let (mut acc, mut phi) = self.sum_at(s, ctx.support, list);
+                for far in ancestors {
+                    let (a, p) = self.far_at(s, far);
+                    for k in 0..D {
+                        acc[k] += a[k];
+                    }
+                    phi += p;
+                }
+                let x = to3(&self.pos[s]);
+                let (grad, psi) = local.at(std::array::from_fn(|k| x[k] - centre[k]));
+                for k in 0..D {
+                    acc[k] = ctx.g * (acc[k] - grad[k]);
+                }
+                *o = (acc, ctx.g * (phi + psi));
+            }
+        });
+    }
+}
+
+thread_local! {
+    /// Each thread's group interaction list for [`Tree::descend`].
+    static GROUP_LIST: std::cell::RefCell<Interactions> = std::cell::RefCell::default();
+}
+
+/// The first three components of a vector (D = 3 where it is called).
+fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
+    std::array::from_fn(|k| if k < D { v[k] } else { 0.0 })
+}
+
+/// A D = 3 quadrupole's six components (xx, xy, xz, yy, yz, zz).
+fn quad3<const D: usize>(q: &[[f64; D]; D]) -> [f64; 6] {
+    SYM2_COMPONENTS.map(|[a, b]| if a < D && b < D { q[a][b] } else { 0.0 })
+}
+
+/// The components of a symmetric 3 × 3 tensor, and the index of each (a, b).
+const SYM2_COMPONENTS: [[usize; 2]; 6] = [[0, 0], [0, 1], [0, 2], [1, 1], [1, 2], [2, 2]];
+const SYM2: [[usize; 3]; 3] = [[0, 1, 2], [1, 3, 4], [2, 4, 5]];
+
+/// The components of a symmetric 3 × 3 × 3 tensor, and the index of each (a, b, c).
+const SYM3_COMPONENTS: [[usize; 3]; 10] = [
+    [0, 0, 0],
+    [0, 0, 1],
+    [0, 0, 2],
+    [0, 1, 1],
+    [0, 1, 2],
+    [0, 2, 2],
+    [1, 1, 1],
+    [1, 1, 2],
+    [1, 2, 2],
+    [2, 2, 2],
+];
+const SYM3: [[[usize; 3]; 3]; 3] = sym3_table();
+
+const fn sym3_table() -> [[[usize; 3]; 3]; 3] {
+    let mut t = [[[0; 3]; 3]; 3];
+    let mut c = 0;
+    while c < 10 {
+        let [a, b, d] = SYM3_COMPONENTS[c];
+        // every permutation of (a, b, d)
+        t[a][b][d] = c;
+        t[a][d][b] = c;
+        t[b][a][d] = c;
+        t[b][d][a] = c;
+        t[d][a][b] = c;
+        t[d][b][a] = c;
+        c += 1;
+    }
+    t
+}
+
+/// The far field of a node's accepted sources as a Taylor series about its
+/// centre of mass, per unit G: ψ(c + δ) = ψ₀ + ψ₁·δ + ½ δᵀψ₂δ + ⅙ ψ₃[δ, δ, δ],
+/// with φ = G ψ and a = −G ∇ψ. Sources enter with their monopole and
+/// quadrupole; the series keeps every term of order n + k ≤ 3 (n the
+/// source's multipole order, k the power of δ), so that the force error of
+/// an accepted pair is of order G M (b_sink + b_source)³ / r⁵, the
+/// octupole term of the tree's own nodes (Dehnen 2002, with p = 3).
+#[derive(Clone, Copy, Debug, Default)]
+struct Local {
+    psi0: f64,
+    psi1: [f64; 3],
+    psi2: [f64; 6],
+    psi3: [f64; 10],
+}
+
+impl Local {
+    /// Adds a source of mass `mass` and traceless quadrupole `quad` (Q = Σ m
+    /// (3 x xᵀ − x² I) about its centre of mass) at `r` = this centre minus
+    /// the source's. With D_n the n-th derivatives of 1/r, D₁ = g₁ r,
+    /// D₂ = g₂ r r + g₁ I, D₃ = g₃ r r r + g₂ (r ⊗ I, symmetrised), and
+    /// g₀ = 1/r, g₁ = −1/r³, g₂ = 3/r⁵, g₃ = −15/r⁷:
+    /// ψ₀ = −(M g₀ + ⅙ g₂ rᵀQr), ψ₁ = −(M g₁ r + ⅙ (g₃ rᵀQr r + 2 g₂ Q r)),
+    /// ψ₂ = −M D₂, ψ₃ = −M D₃.
+    #[inline]
+    fn add_source(&mut self, r: [f64; 3], mass: f64, quad: &[f64; 6]) {
+        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        let inv_r2 = 1.0 / r2;
+        let g0 = inv_r2.sqrt();
+        let g1 = -g0 * inv_r2;
+        let g2 = -3.0 * g1 * inv_r2;
+        let g3 = -5.0 * g2 * inv_r2;
+        let qr: [f64; 3] = std::array::from_fn(|a| (0..3).map(|b| quad[SYM2[a][b]] * r[b]).sum());
+        let rqr = r[0] * qr[0] + r[1] * qr[1] + r[2] * qr[2];
+        self.psi0 -= mass * g0 + g2 * rqr / 6.0;
+        for k in 0..3 {
+            self.psi1[k] -= mass * g1 * r[k] + (g3 * rqr * r[k] + 2.0 * g2 * qr[k]) / 6.0;
+        }
+        let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
+        for (c, [k, l]) in SYM2_COMPONENTS.into_iter().enumerate() {
+            self.psi2[c] -= mass * (g2 * r[k] * r[l] + g1 * delta(k, l));
+        }
+        for (c, [k, l, m]) in SYM3_COMPONENTS.into_iter().enumerate() {
+            let ring = r[k] * delta(l, m) + r[l] * delta(k, m) + r[m] * delta(k, l);
+            self.psi3[c] -= mass * (g3 * r[k] * r[l] * r[m] + g2 * ring);
+        }
+    }
+
+    /// (∇ψ, ψ) at δ from the centre.
+    #[inline]
+    fn at(&self, d: [f64; 3]) -> ([f64; 3], f64) {
+        let mut grad = self.psi1;
+        let mut psi = self.psi0;
+        for k in 0..3 {
+            psi += self.psi1[k] * d[k];
+            let mut second = 0.0;
+            let mut third = 0.0;
+            for l in 0..3 {
+                second += self.psi2[SYM2[k][l]] * d[l];
+                for m in 0..3 {
+                    third += self.psi3[SYM3[k][l][m]] * d[l] * d[m];
+                }
+            }
+            grad[k] += second + 0.5 * third;
+            psi += d[k] * (0.5 * second + third / 6.0);
+        }
+        (grad, psi)
+    }
+
+    /// The same series about the centre moved by `s` (exact: it is a cubic).
+    fn shifted(&self, s: [f64; 3]) -> Local {
+        let (psi1, psi0) = self.at(s);
+        let psi2 = std::array::from_fn(|c| {
+            let [k, l] = SYM2_COMPONENTS[c];
+            self.psi2[c] + (0..3).map(|m| self.psi3[SYM3[k][l][m]] * s[m]).sum::<f64>()
+        });
+        Local {
+            psi0,
+            psi1,
+            psi2,
+            psi3: self.psi3,
+        }
+    }
+}
+
+/// Accepted nodes summed at once: the single-precision lanes of one AVX
+/// register, or of two SSE registers ([`multipoles_sse`]).
+const LANES: usize = 8;
 
 /// The padding nodes' coordinates: far enough that their terms vanish, near
 /// enough that r² stays finite in single precision.
@@ -662,91 +1162,414 @@ fn multipoles_scalar<const D: usize>(x: &[f32; D], columns: &[Vec<f32>]) -> (Vec
     (acc, phi)
 }
 
-/// [`multipoles`] in 3-D, [`LANES`] nodes at a time in SSE registers (part
-/// of every x86-64 processor: the portable build has them).
+/// The terms of the accepted nodes at index `i` of `columns` (pointers to
+/// the ten columns of [`Interactions`]), one node per lane of a register,
+/// added to the accumulators (`ax`, `ay`, `az`, `ph`): written once for SSE
+/// and AVX registers, with the operations named by the caller, so that
+/// both compute each lane with the same IEEE operations in the same order.
+#[cfg(target_arch = "x86_64")]
+macro_rules! multipole_lanes {
+    ($v:ty, $load:ident, $set1:ident, $add:ident, $sub:ident, $mul:ident, $div:ident, $sqrt:ident,
+     $columns:expr, $x:expr, $i:expr, $ax:ident, $ay:ident, $az:ident, $ph:ident) => {{
+        let load = |k: usize| $load($columns[k].add($i));
+        let rx = $sub($set1($x[0]), load(0));
+        let ry = $sub($set1($x[1]), load(1));
+        let rz = $sub($set1($x[2]), load(2));
+        // a · (rx, ry, rz), lane by lane
+        let dot_r = |a: $v, b: $v, c: $v| $add($add($mul(a, rx), $mul(b, ry)), $mul(c, rz));
+        let r2 = dot_r(rx, ry, rz);
+        let inv_r2 = $div($set1(1.0), r2);
+        let inv_r = $sqrt(inv_r2);
+        let inv_r3 = $mul(inv_r, inv_r2);
+        let inv_r5 = $mul(inv_r3, inv_r2);
+        let m = load(3);
+        let (q0, q1, q2) = (load(4), load(5), load(6));
+        let (q3, q4, q5) = (load(7), load(8), load(9));
+        // Q r, with Q's components (xx, xy, xz, yy, yz, zz)
+        let (qx, qy, qz) = (dot_r(q0, q1, q2), dot_r(q1, q3, q4), dot_r(q2, q4, q5));
+        let rqr = dot_r(qx, qy, qz);
+        $ph = $sub(
+            $ph,
+            $add($mul(m, inv_r), $mul($mul($set1(0.5), rqr), inv_r5)),
+        );
+        let radial = $add(
+            $mul(m, inv_r3),
+            $mul($mul($set1(2.5), rqr), $mul(inv_r5, inv_r2)),
+        );
+        $ax = $add($ax, $sub($mul(qx, inv_r5), $mul(radial, rx)));
+        $ay = $add($ay, $sub($mul(qy, inv_r5), $mul(radial, ry)));
+        $az = $add($az, $sub($mul(qz, inv_r5), $mul(radial, rz)));
+    }};
+}
+
+/// [`multipoles`] in 3-D, [`LANES`] nodes at a time: in one AVX register
+/// where the processor has AVX, else in two SSE registers (part of every
+/// x86-64 processor: the portable build has them). Lane j sums the nodes
+/// j, j + 8, j + 16, … of each partial sum in both, and the lanes are added
+/// in the same order, so the bits are the same with and without AVX.
 #[cfg(target_arch = "x86_64")]
 fn multipoles_sse(x: [f32; 3], columns: &[Vec<f32>]) -> ([f64; 3], f64) {
-    use std::arch::x86_64::*;
     let n = columns[3].len();
     debug_assert!(columns.len() == 10 && n.is_multiple_of(LANES));
     debug_assert!(columns.iter().all(|c| c.len() == n));
-    let lanes = |v: __m128| -> f64 {
+    let columns: [*const f32; 10] = std::array::from_fn(|k| columns[k].as_ptr());
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX; the columns hold n floats, n a multiple of LANES
+        unsafe { multipoles_avx(x, &columns, n) }
+    } else {
+        // SAFETY: SSE is part of x86-64; the columns hold n floats, n a multiple of LANES
+        unsafe { multipoles_two_sse(x, &columns, n) }
+    }
+}
+
+/// The lanes of a partial sum, added in order in double precision.
+fn add_lanes(t: &[f32; LANES]) -> f64 {
+    t.iter().map(|&a| a as f64).sum()
+}
+
+/// [`multipoles_sse`] in pairs of SSE registers.
+///
+/// # Safety
+/// Each of `columns` points to `n` floats, and `n` is a multiple of [`LANES`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn multipoles_two_sse(x: [f32; 3], columns: &[*const f32; 10], n: usize) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let lanes = |lo: __m128, hi: __m128| -> f64 {
         let mut t = [0.0f32; LANES];
-        // SAFETY: `t` holds LANES floats
-        unsafe { _mm_storeu_ps(t.as_mut_ptr(), v) };
-        t.iter().map(|&a| a as f64).sum()
+        // SAFETY: `t` holds LANES = 2 × 4 floats
+        unsafe {
+            _mm_storeu_ps(t.as_mut_ptr(), lo);
+            _mm_storeu_ps(t.as_mut_ptr().add(4), hi);
+        }
+        add_lanes(&t)
     };
     let (mut acc, mut phi) = ([0.0f64; 3], 0.0f64);
-    // SAFETY: SSE is part of x86-64; every load reads LANES floats at an
-    // index i < n with n a multiple of LANES, within each column
-    unsafe {
-        let columns: [*const f32; 10] = std::array::from_fn(|k| columns[k].as_ptr());
-        let load = |k: usize, i: usize| _mm_loadu_ps(columns[k].add(i));
-        let (xx, xy, xz) = (_mm_set1_ps(x[0]), _mm_set1_ps(x[1]), _mm_set1_ps(x[2]));
-        let (one, half, five_halves) = (_mm_set1_ps(1.0), _mm_set1_ps(0.5), _mm_set1_ps(2.5));
-        let mut start = 0;
-        while start < n {
-            let end = (start + NODES_PER_PARTIAL_SUM).min(n);
-            let (mut ax, mut ay, mut az, mut ph) = (
-                _mm_setzero_ps(),
-                _mm_setzero_ps(),
-                _mm_setzero_ps(),
-                _mm_setzero_ps(),
+    let mut start = 0;
+    while start < n {
+        let end = (start + NODES_PER_PARTIAL_SUM).min(n);
+        let zero = _mm_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ph) = (zero, zero, zero, zero);
+        let (mut bx, mut by, mut bz, mut bh) = (zero, zero, zero, zero);
+        let mut i = start;
+        while i < end {
+            multipole_lanes!(
+                __m128,
+                _mm_loadu_ps,
+                _mm_set1_ps,
+                _mm_add_ps,
+                _mm_sub_ps,
+                _mm_mul_ps,
+                _mm_div_ps,
+                _mm_sqrt_ps,
+                columns,
+                x,
+                i,
+                ax,
+                ay,
+                az,
+                ph
             );
-            let mut i = start;
-            while i < end {
-                let rx = _mm_sub_ps(xx, load(0, i));
-                let ry = _mm_sub_ps(xy, load(1, i));
-                let rz = _mm_sub_ps(xz, load(2, i));
-                // a · (rx, ry, rz), lane by lane
-                let dot_r = |a: __m128, b: __m128, c: __m128| {
-                    _mm_add_ps(
-                        _mm_add_ps(_mm_mul_ps(a, rx), _mm_mul_ps(b, ry)),
-                        _mm_mul_ps(c, rz),
-                    )
-                };
-                let r2 = dot_r(rx, ry, rz);
-                let inv_r2 = _mm_div_ps(one, r2);
-                let inv_r = _mm_sqrt_ps(inv_r2);
-                let inv_r3 = _mm_mul_ps(inv_r, inv_r2);
-                let inv_r5 = _mm_mul_ps(inv_r3, inv_r2);
-                let m = load(3, i);
-                let (q0, q1, q2) = (load(4, i), load(5, i), load(6, i));
-                let (q3, q4, q5) = (load(7, i), load(8, i), load(9, i));
-                // Q r, with Q's components (xx, xy, xz, yy, yz, zz)
-                let (qx, qy, qz) = (dot_r(q0, q1, q2), dot_r(q1, q3, q4), dot_r(q2, q4, q5));
-                let rqr = dot_r(qx, qy, qz);
-                ph = _mm_sub_ps(
-                    ph,
-                    _mm_add_ps(
-                        _mm_mul_ps(m, inv_r),
-                        _mm_mul_ps(_mm_mul_ps(half, rqr), inv_r5),
-                    ),
-                );
-                let radial = _mm_add_ps(
-                    _mm_mul_ps(m, inv_r3),
-                    _mm_mul_ps(_mm_mul_ps(five_halves, rqr), _mm_mul_ps(inv_r5, inv_r2)),
-                );
-                ax = _mm_add_ps(
-                    ax,
-                    _mm_sub_ps(_mm_mul_ps(qx, inv_r5), _mm_mul_ps(radial, rx)),
-                );
-                ay = _mm_add_ps(
-                    ay,
-                    _mm_sub_ps(_mm_mul_ps(qy, inv_r5), _mm_mul_ps(radial, ry)),
-                );
-                az = _mm_add_ps(
-                    az,
-                    _mm_sub_ps(_mm_mul_ps(qz, inv_r5), _mm_mul_ps(radial, rz)),
-                );
-                i += LANES;
-            }
-            acc[0] += lanes(ax);
-            acc[1] += lanes(ay);
-            acc[2] += lanes(az);
-            phi += lanes(ph);
-            start = end;
+            multipole_lanes!(
+                __m128,
+                _mm_loadu_ps,
+                _mm_set1_ps,
+                _mm_add_ps,
+                _mm_sub_ps,
+                _mm_mul_ps,
+                _mm_div_ps,
+                _mm_sqrt_ps,
+                columns,
+                x,
+                i + 4,
+                bx,
+                by,
+                bz,
+                bh
+            );
+            i += LANES;
         }
+        acc[0] += lanes(ax, bx);
+        acc[1] += lanes(ay, by);
+        acc[2] += lanes(az, bz);
+        phi += lanes(ph, bh);
+        start = end;
+    }
+    (acc, phi)
+}
+
+/// [`multipoles_sse`] in AVX registers.
+///
+/// # Safety
+/// The processor has AVX; each of `columns` points to `n` floats, and `n`
+/// is a multiple of [`LANES`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn multipoles_avx(x: [f32; 3], columns: &[*const f32; 10], n: usize) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let lanes = |v: __m256| -> f64 {
+        let mut t = [0.0f32; LANES];
+        // SAFETY: `t` holds LANES = 8 floats
+        unsafe { _mm256_storeu_ps(t.as_mut_ptr(), v) };
+        add_lanes(&t)
+    };
+    let (mut acc, mut phi) = ([0.0f64; 3], 0.0f64);
+    let mut start = 0;
+    while start < n {
+        let end = (start + NODES_PER_PARTIAL_SUM).min(n);
+        let zero = _mm256_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ph) = (zero, zero, zero, zero);
+        let mut i = start;
+        while i < end {
+            multipole_lanes!(
+                __m256,
+                _mm256_loadu_ps,
+                _mm256_set1_ps,
+                _mm256_add_ps,
+                _mm256_sub_ps,
+                _mm256_mul_ps,
+                _mm256_div_ps,
+                _mm256_sqrt_ps,
+                columns,
+                x,
+                i,
+                ax,
+                ay,
+                az,
+                ph
+            );
+            i += LANES;
+        }
+        acc[0] += lanes(ax);
+        acc[1] += lanes(ay);
+        acc[2] += lanes(az);
+        phi += lanes(ph);
+        start = end;
+    }
+    (acc, phi)
+}
+
+/// The Newtonian terms of the particles at index `i` of `columns` (pointers
+/// to the four `near` columns of [`Interactions`]), one per lane, for the
+/// pairs at r² ≥ `h2`, added to (`ax`, `ay`, `az`, `ph`); the others give
+/// nothing, and the expression is the bit mask of their lanes. Written once
+/// for SSE and AVX, as [`multipole_lanes`].
+#[cfg(target_arch = "x86_64")]
+macro_rules! newtonian_lanes {
+    ($v:ty, $load:ident, $set1:ident, $add:ident, $sub:ident, $mul:ident, $div:ident, $sqrt:ident,
+     $and:ident, $andnot:ident, $or:ident, $at_least:ident, $movemask:ident,
+     $columns:expr, $x:expr, $h2:expr, $i:expr, $ax:ident, $ay:ident, $az:ident, $ph:ident) => {{
+        let load = |k: usize| $load($columns[k].add($i));
+        let rx = $sub($set1($x[0]), load(0));
+        let ry = $sub($set1($x[1]), load(1));
+        let rz = $sub($set1($x[2]), load(2));
+        let r2 = $add($add($mul(rx, rx), $mul(ry, ry)), $mul(rz, rz));
+        let far = $at_least(r2, $set1($h2));
+        let one = $set1(1.0);
+        let inv_r = $sqrt($div(one, $or($and(far, r2), $andnot(far, one))));
+        let m = $and(far, load(3));
+        let m_inv_r = $mul(m, inv_r);
+        let f = $mul(m_inv_r, $mul(inv_r, inv_r));
+        $ph = $sub($ph, m_inv_r);
+        $ax = $sub($ax, $mul(f, rx));
+        $ay = $sub($ay, $mul(f, ry));
+        $az = $sub($az, $mul(f, rz));
+        !$movemask(far) & ((1 << (std::mem::size_of::<$v>() / 4)) - 1)
+    }};
+}
+
+/// (acceleration, potential) per unit G at `x` (relative to the columns'
+/// origin) from the particles of `columns` (x, y, z, m; [`Interactions`]'s
+/// `near`) beyond the support (r² ≥ `h2`), in single precision, in partial
+/// sums of [`NODES_PER_PARTIAL_SUM`] added in double; `near(i)` hears of
+/// each particle i within the support, in order. In AVX registers where the
+/// processor has them, else in pairs of SSE registers, with the same bits.
+#[cfg(target_arch = "x86_64")]
+fn newtonian_sse(
+    x: [f32; 3],
+    h2: f32,
+    columns: &[Vec<f32>; 4],
+    near: impl FnMut(usize),
+) -> ([f64; 3], f64) {
+    let n = columns[3].len();
+    debug_assert!(n.is_multiple_of(LANES) && columns.iter().all(|c| c.len() == n));
+    let columns: [*const f32; 4] = std::array::from_fn(|k| columns[k].as_ptr());
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX; the columns hold n floats, n a multiple of LANES
+        unsafe { newtonian_avx(x, h2, &columns, n, near) }
+    } else {
+        // SAFETY: SSE is part of x86-64; the columns hold n floats, n a multiple of LANES
+        unsafe { newtonian_two_sse(x, h2, &columns, n, near) }
+    }
+}
+
+/// Calls `near(i + j)` for each bit j of `mask`, in order.
+#[inline(always)]
+fn each_lane(mut mask: i32, i: usize, near: &mut impl FnMut(usize)) {
+    while mask != 0 {
+        near(i + mask.trailing_zeros() as usize);
+        mask &= mask - 1;
+    }
+}
+
+/// [`newtonian_sse`] in pairs of SSE registers.
+///
+/// # Safety
+/// Each of `columns` points to `n` floats, and `n` is a multiple of [`LANES`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn newtonian_two_sse(
+    x: [f32; 3],
+    h2: f32,
+    columns: &[*const f32; 4],
+    n: usize,
+    mut near: impl FnMut(usize),
+) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let lanes = |lo: __m128, hi: __m128| -> f64 {
+        let mut t = [0.0f32; LANES];
+        // SAFETY: `t` holds LANES = 2 × 4 floats
+        unsafe {
+            _mm_storeu_ps(t.as_mut_ptr(), lo);
+            _mm_storeu_ps(t.as_mut_ptr().add(4), hi);
+        }
+        add_lanes(&t)
+    };
+    let (mut acc, mut phi) = ([0.0f64; 3], 0.0f64);
+    let mut start = 0;
+    while start < n {
+        let end = (start + NODES_PER_PARTIAL_SUM).min(n);
+        let zero = _mm_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ph) = (zero, zero, zero, zero);
+        let (mut bx, mut by, mut bz, mut bh) = (zero, zero, zero, zero);
+        let mut i = start;
+        while i < end {
+            let lo = newtonian_lanes!(
+                __m128,
+                _mm_loadu_ps,
+                _mm_set1_ps,
+                _mm_add_ps,
+                _mm_sub_ps,
+                _mm_mul_ps,
+                _mm_div_ps,
+                _mm_sqrt_ps,
+                _mm_and_ps,
+                _mm_andnot_ps,
+                _mm_or_ps,
+                _mm_cmpge_ps,
+                _mm_movemask_ps,
+                columns,
+                x,
+                h2,
+                i,
+                ax,
+                ay,
+                az,
+                ph
+            );
+            let hi = newtonian_lanes!(
+                __m128,
+                _mm_loadu_ps,
+                _mm_set1_ps,
+                _mm_add_ps,
+                _mm_sub_ps,
+                _mm_mul_ps,
+                _mm_div_ps,
+                _mm_sqrt_ps,
+                _mm_and_ps,
+                _mm_andnot_ps,
+                _mm_or_ps,
+                _mm_cmpge_ps,
+                _mm_movemask_ps,
+                columns,
+                x,
+                h2,
+                i + 4,
+                bx,
+                by,
+                bz,
+                bh
+            );
+            each_lane(lo | (hi << 4), i, &mut near);
+            i += LANES;
+        }
+        acc[0] += lanes(ax, bx);
+        acc[1] += lanes(ay, by);
+        acc[2] += lanes(az, bz);
+        phi += lanes(ph, bh);
+        start = end;
+    }
+    (acc, phi)
+}
+
+/// r ≥ h lane by lane, in AVX registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn avx_at_least(
+    a: std::arch::x86_64::__m256,
+    b: std::arch::x86_64::__m256,
+) -> std::arch::x86_64::__m256 {
+    std::arch::x86_64::_mm256_cmp_ps::<{ std::arch::x86_64::_CMP_GE_OQ }>(a, b)
+}
+
+/// [`newtonian_sse`] in AVX registers.
+///
+/// # Safety
+/// The processor has AVX; each of `columns` points to `n` floats, and `n`
+/// is a multiple of [`LANES`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn newtonian_avx(
+    x: [f32; 3],
+    h2: f32,
+    columns: &[*const f32; 4],
+    n: usize,
+    mut near: impl FnMut(usize),
+) -> ([f64; 3], f64) {
+    use std::arch::x86_64::*;
+    let lanes = |v: __m256| -> f64 {
+        let mut t = [0.0f32; LANES];
+        // SAFETY: `t` holds LANES = 8 floats
+        unsafe { _mm256_storeu_ps(t.as_mut_ptr(), v) };
+        add_lanes(&t)
+    };
+    let (mut acc, mut phi) = ([0.0f64; 3], 0.0f64);
+    let mut start = 0;
+    while start < n {
+        let end = (start + NODES_PER_PARTIAL_SUM).min(n);
+        let zero = _mm256_setzero_ps();
+        let (mut ax, mut ay, mut az, mut ph) = (zero, zero, zero, zero);
+        let mut i = start;
+        while i < end {
+            let mask = newtonian_lanes!(
+                __m256,
+                _mm256_loadu_ps,
+                _mm256_set1_ps,
+                _mm256_add_ps,
+                _mm256_sub_ps,
+                _mm256_mul_ps,
+                _mm256_div_ps,
+                _mm256_sqrt_ps,
+                _mm256_and_ps,
+                _mm256_andnot_ps,
+                _mm256_or_ps,
+                avx_at_least,
+                _mm256_movemask_ps,
+                columns,
+                x,
+                h2,
+                i,
+                ax,
+                ay,
+                az,
+                ph
+            );
+            each_lane(mask, i, &mut near);
+            i += LANES;
+        }
+        acc[0] += lanes(ax);
+        acc[1] += lanes(ay);
+        acc[2] += lanes(az);
+        phi += lanes(ph);
+        start = end;
     }
     (acc, phi)
 }
@@ -817,16 +1640,29 @@ enum Verdict {
 }
 
 /// Walks `nodes` (a forest in depth-first order, linked by `next`) from the
-/// first root: each node that `accepts` takes is used whole, each other node
+/// first root to the end: each node that `accepts` takes is used whole, each other node
 /// is opened, and `visit(index, node, verdict)` hears of every node reached.
 #[inline(always)]
 fn walk_nodes<const D: usize>(
     nodes: &[Node<D>],
     accepts: impl Fn(&Node<D>) -> bool,
+    visit: impl FnMut(usize, &Node<D>, Verdict),
+) {
+    walk_subtree(nodes, 0, nodes.len(), accepts, visit);
+}
+
+/// [`walk_nodes`] over the nodes `first..end` only (a subtree: `end` is
+/// the first node's `next`, or the forest's length).
+#[inline(always)]
+fn walk_subtree<const D: usize>(
+    nodes: &[Node<D>],
+    first: usize,
+    end: usize,
+    accepts: impl Fn(&Node<D>) -> bool,
     mut visit: impl FnMut(usize, &Node<D>, Verdict),
 ) {
-    let mut i = 0;
-    while i < nodes.len() {
+    let mut i = first;
+    while i < end {
         let node = &nodes[i];
         if accepts(node) {
             visit(i, node, Verdict::Whole);
@@ -898,6 +1734,32 @@ impl Acceptance {
     }
 }
 
+impl Acceptance {
+    /// Whether `source` is used whole, by its multipole, for every particle
+    /// of `sink` through a cell–cell expansion ([`Local`]): with r the
+    /// distance between their centres of mass and s = b_sink + b_source,
+    /// r > s / θ and r > s + H_ε (no pair within the softening), and for the
+    /// relative criterion G M s³ / d⁵ ≤ α |a| with d = r − b_sink (the
+    /// series' error term, from the sink's nearest member, as the group
+    /// test's d_min; with d = r the errors were twice the tree's at the same
+    /// α, measured on a Plummer sphere).
+    #[inline(always)]
+    fn accepts_cell<const D: usize>(&self, sink: &Node<D>, source: &Node<D>) -> bool {
+        let d = sub(&sink.com, &source.com);
+        let r2 = dot(&d, &d);
+        let s = sink.b_max + source.b_max;
+        let outside = s + self.support;
+        let mut accept = r2 > s * s * self.inv_theta2 && r2 > outside * outside;
+        if self.tolerance > 0.0 {
+            // the distance from the sink's members to the source's centre,
+            // as the group test's d_min
+            let d = r2.sqrt() - sink.b_max;
+            accept &= d > 0.0 && source.mass * s * s * s <= self.tolerance * d.powi(5);
+        }
+        accept
+    }
+}
+
 /// Particles per export box: the boxes a rank asks the others for are its
 /// tree's nodes of at most max(this, n / [`EXPORT_BOX_SHARE`]) of its n
 /// particles whose parent has more.
@@ -931,6 +1793,7 @@ const MARK_OPENED: u8 = 2;
 #[derive(Default)]
 struct Forest<const D: usize> {
     nodes: Vec<Node<D>>,
+    shapes: Vec<Shape<D>>,
     pos: Vec<Vector<D>>,
     mass: Vec<f64>,
 }
@@ -938,6 +1801,7 @@ struct Forest<const D: usize> {
 impl<const D: usize> Forest<D> {
     fn clear(&mut self) {
         self.nodes.clear();
+        self.shapes.clear();
         self.pos.clear();
         self.mass.clear();
     }
@@ -995,7 +1859,7 @@ impl<const D: usize> Tree<D> {
         let mut words = Vec::new();
         let mut i = 0;
         while i < self.nodes.len() {
-            let node = &self.nodes[i];
+            let (i_node, node) = (i, &self.nodes[i]);
             if node.count as usize > box_size && !node.leaf {
                 i += 1;
                 continue;
@@ -1019,8 +1883,8 @@ impl<const D: usize> Tree<D> {
                     }
                 }
             }
-            words.extend_from_slice(&node.lo);
-            words.extend_from_slice(&node.hi);
+            words.extend_from_slice(&self.shapes[i_node].lo);
+            words.extend_from_slice(&self.shapes[i_node].hi);
             words.push(if lacking { 1.0 } else { 0.0 });
             words.push(if smallest.is_finite() {
                 smallest.sqrt()
@@ -1115,7 +1979,7 @@ impl<const D: usize> Tree<D> {
                 words.push(node.mass);
                 for a in 0..D {
                     for b in a..D {
-                        words.push(node.quad[a][b]);
+                        words.push(self.shapes[i].quad[a][b]);
                     }
                 }
                 words.push(node.b_max);
@@ -1166,13 +2030,15 @@ impl<const D: usize> Tree<D> {
                 }
                 let (b_max, next, members) = (w[c], w[c + 1] as u32, w[c + 2]);
                 let count = members.max(0.0) as u32;
+                forest.shapes.push(Shape {
+                    quad,
+                    lo: com,
+                    hi: com,
+                });
                 forest.nodes.push(Node {
                     com,
                     mass: w[D],
-                    quad,
                     b_max,
-                    lo: com,
-                    hi: com,
                     start: slot,
                     count,
                     next: node_base + next,
@@ -1212,6 +2078,13 @@ struct Interactions {
     runs: Vec<(u32, u32)>,
     /// the same in the other ranks' essential trees (slots of [`Forest::pos`])
     remote_runs: Vec<(u32, u32)>,
+    /// in 3-D, the opened leaves' particles by column, in single precision:
+    /// x, y, z relative to `origin` and the mass, padded like `columns`
+    /// ([`Tree::gather_particles`])
+    near: [Vec<f32>; 4],
+    /// the particle of each entry of `near` ([`Source`]: a slot of this
+    /// rank's tree or of [`Forest::pos`])
+    near_source: Vec<u32>,
 }
 
 impl Interactions {
@@ -1226,16 +2099,20 @@ impl Interactions {
         self.origin.extend_from_slice(origin);
         self.runs.clear();
         self.remote_runs.clear();
+        for c in &mut self.near {
+            c.clear();
+        }
+        self.near_source.clear();
     }
 
-    fn accept<const D: usize>(&mut self, node: &Node<D>) {
+    fn accept<const D: usize>(&mut self, node: &Node<D>, quad: &[[f64; D]; D]) {
         for k in 0..D {
             self.columns[k].push((node.com[k] - self.origin[k]) as f32);
         }
         self.columns[D].push(node.mass as f32);
         for a in 0..D {
             for b in a..D {
-                self.columns[D + 1 + symmetric_index::<D>(a, b)].push(node.quad[a][b] as f32);
+                self.columns[D + 1 + symmetric_index::<D>(a, b)].push(quad[a][b] as f32);
             }
         }
     }
@@ -1257,6 +2134,41 @@ impl Interactions {
     fn open_remote(&mut self, start: u32, count: u32) {
         push_run(&mut self.remote_runs, start, count);
     }
+}
+
+/// A node a walk sums, as one word: the index of a node of this rank's
+/// tree, or, with [`Source::REMOTE`] set, of the other ranks' essential trees.
+struct Source;
+
+impl Source {
+    const REMOTE: u32 = 1 << 31;
+
+    fn local(i: usize) -> u32 {
+        i as u32
+    }
+
+    fn remote(i: usize) -> u32 {
+        i as u32 | Self::REMOTE
+    }
+
+    /// (index, whether in the essential trees)
+    fn split(source: u32) -> (usize, bool) {
+        (
+            (source & !Self::REMOTE) as usize,
+            source & Self::REMOTE != 0,
+        )
+    }
+}
+
+/// The smallest |a| of `previous` over `members` (0 if one has none).
+fn smallest_acceleration<const D: usize>(previous: &[Vector<D>], members: &[u32]) -> f64 {
+    members
+        .iter()
+        .fold(f64::INFINITY, |a, &i| {
+            let p = &previous[i as usize];
+            a.min(dot(p, p))
+        })
+        .sqrt()
 }
 
 /// Appends the slots `start..start + count` to `runs`, merged with the last
@@ -1316,8 +2228,10 @@ pub fn direct_sum<const D: usize>(
 
 /// The field of `positions` with `masses` by the tree at opening angle
 /// `theta` (0: by [`direct_sum`]), or with `relative` = (α, previous
-/// accelerations) by the relative criterion; on `threads` threads (0: all
+/// accelerations) by the relative criterion, with or without the cell–cell
+/// `expansions` ([`Tree::expansions`]); on `threads` threads (0: all
 /// cores): (acceleration, potential) per particle, and the seconds it took.
+#[allow(clippy::too_many_arguments)]
 pub fn field<const D: usize>(
     positions: &[Vector<D>],
     masses: &[f64],
@@ -1325,6 +2239,7 @@ pub fn field<const D: usize>(
     softening: f64,
     theta: f64,
     relative: Option<(f64, &[Vector<D>])>,
+    expansions: bool,
     threads: usize,
 ) -> crate::Result<(Vec<(Vector<D>, f64)>, f64)> {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -1337,7 +2252,10 @@ pub fn field<const D: usize>(
             direct_sum(positions, masses, g, softening)
         } else {
             let mut out = vec![([0.0; D], 0.0); positions.len()];
-            let mut tree = Tree::default();
+            let mut tree = Tree {
+                expansions,
+                ..Tree::default()
+            };
             tree.build(positions, masses);
             let opening = match relative {
                 Some((alpha, previous)) => Opening::Relative {
@@ -1418,12 +2336,16 @@ mod tests {
     fn force_errors(
         n: usize,
         criterion: Criterion,
+        expansions: bool,
     ) -> (Vec<f64>, Vec<(Vector<3>, f64)>, Vec<(Vector<3>, f64)>) {
         let (pos, mass) = plummer(n, 7);
         let eps = 0.01;
         let exact = direct_sum(&pos, &mass, 1.0, eps);
         let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
-        let mut tree = Tree::default();
+        let mut tree = Tree {
+            expansions,
+            ..Tree::default()
+        };
         tree.build(&pos, &mass);
         let opening = match criterion {
             Criterion::Geometric(theta) => Opening::Geometric(theta),
@@ -1445,6 +2367,110 @@ mod tests {
         (err, got, exact)
     }
 
+    /// The monopole and quadrupole field per unit G (φ, a) at `r` from the source.
+    fn multipole_at(r: [f64; 3], mass: f64, q: &[f64; 6]) -> ([f64; 3], f64) {
+        let r2 = dot(&r, &r);
+        let inv_r = 1.0 / r2.sqrt();
+        let qr: [f64; 3] = std::array::from_fn(|a| (0..3).map(|b| q[SYM2[a][b]] * r[b]).sum());
+        let rqr = dot(&r, &qr);
+        let (i3, i5, i7) = (inv_r.powi(3), inv_r.powi(5), inv_r.powi(7));
+        let phi = -mass * inv_r - 0.5 * rqr * i5;
+        let a = std::array::from_fn(|k| -mass * i3 * r[k] + qr[k] * i5 - 2.5 * rqr * i7 * r[k]);
+        (a, phi)
+    }
+
+    #[test]
+    fn the_local_expansion_is_the_multipole_field_to_third_order_and_shifts_exactly() {
+        let mass = 2.0;
+        let q = [0.3, -0.1, 0.05, -0.2, 0.08, -0.1]; // traceless: 0.3 - 0.2 - 0.1
+        let centre = [3.0, -1.0, 2.0]; // the sink's centre, relative to the source
+        let mut local = Local::default();
+        local.add_source(centre, mass, &q);
+        // the series at the centre is the field there
+        let (grad, psi) = local.at([0.0; 3]);
+        let (a, phi) = multipole_at(centre, mass, &q);
+        assert!((psi - phi).abs() < 1e-14 && (0..3).all(|k| (grad[k] + a[k]).abs() < 1e-14));
+        // off the centre, the monopole's error is of fourth order in the
+        // potential and third in the force; the quadrupole's of second and
+        // first, but it is (b / r)² smaller
+        let direction = [0.6, -0.48, 0.64];
+        let errors = |eps: f64| {
+            let d: [f64; 3] = std::array::from_fn(|k| eps * direction[k]);
+            let (grad, psi) = local.at(d);
+            let (a, phi) = multipole_at(std::array::from_fn(|k| centre[k] + d[k]), mass, &[0.0; 6]);
+            let (aq, phiq) = multipole_at(std::array::from_fn(|k| centre[k] + d[k]), 0.0, &q);
+            let force: f64 = (0..3)
+                .map(|k| (grad[k] + a[k] + aq[k]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            (force, (psi - phi - phiq).abs())
+        };
+        let mut last = errors(0.2);
+        for eps in [0.1, 0.05] {
+            let now = errors(eps);
+            // the quadrupole's first-order term dominates at small δ; the
+            // monopole's must still have fallen by 8 or more per halving
+            assert!(
+                now.0 < last.0 / 1.9 && now.1 < last.1 / 3.9,
+                "{eps}: {now:?} after {last:?}"
+            );
+            last = now;
+        }
+        // the monopole alone: third order in the force, fourth in φ
+        let mut mono = Local::default();
+        mono.add_source(centre, mass, &[0.0; 6]);
+        let mono_errors = |eps: f64| {
+            let d: [f64; 3] = std::array::from_fn(|k| eps * direction[k]);
+            let (grad, psi) = mono.at(d);
+            let (a, phi) = multipole_at(std::array::from_fn(|k| centre[k] + d[k]), mass, &[0.0; 6]);
+            let force: f64 = (0..3).map(|k| (grad[k] + a[k]).powi(2)).sum::<f64>().sqrt();
+            (force, (psi - phi).abs())
+        };
+        let (f1, p1) = mono_errors(0.1);
+        let (f2, p2) = mono_errors(0.05);
+        assert!(
+            f1 / f2 > 7.0 && f1 / f2 < 9.0 && p1 / p2 > 14.0 && p1 / p2 < 18.0,
+            "{f1} {f2} {p1} {p2}"
+        );
+        // shifting is exact: the series about c + s at δ is the series about c at s + δ
+        let s = [0.3, 0.1, -0.2];
+        let d = [0.05, -0.07, 0.02];
+        let (g1, p1) = local.shifted(s).at(d);
+        let (g2, p2) = local.at(std::array::from_fn(|k| s[k] + d[k]));
+        assert!((p1 - p2).abs() < 1e-13 && (0..3).all(|k| (g1[k] - g2[k]).abs() < 1e-13));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_accepted_nodes_give_the_same_bits_with_and_without_avx() {
+        let mut rnd = crate::test_uniforms(3);
+        let n = 3 * NODES_PER_PARTIAL_SUM + LANES;
+        let columns: Vec<Vec<f32>> = (0..10)
+            .map(|k| {
+                (0..n)
+                    .map(|_| match k {
+                        0..3 => (4.0 * rnd() - 2.0) as f32,
+                        3 => rnd() as f32,
+                        _ => (0.1 * rnd() - 0.05) as f32,
+                    })
+                    .collect()
+            })
+            .collect();
+        let pointers: [*const f32; 10] = std::array::from_fn(|k| columns[k].as_ptr());
+        let x = [0.01, -0.02, 0.03];
+        // SAFETY: SSE is part of x86-64; each column holds n floats, n a multiple of LANES
+        let sse = unsafe { multipoles_two_sse(x, &pointers, n) };
+        let scalar = multipoles_scalar(&x, &columns);
+        for k in 0..3 {
+            assert!((sse.0[k] - scalar.0[k]).abs() < 1e-4 * scalar.0[k].abs().max(1.0));
+        }
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the processor has AVX; the columns are as above
+            let avx = unsafe { multipoles_avx(x, &pointers, n) };
+            assert_eq!(avx, sse);
+        }
+    }
+
     fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
         v.sort_by(f64::total_cmp);
         v[((v.len() - 1) as f64 * q) as usize]
@@ -1454,8 +2480,20 @@ mod tests {
     fn the_tree_matches_direct_summation_at_the_default_accuracy() {
         // the target: the 99th percentile of the relative force error
         // below 1e-3, at the defaults: the geometric criterion of the first
-        // pass, and the relative one after it (here against the exact field)
+        // pass, and the relative one after it (here against the exact field),
+        // with and without the cell-cell expansions
         let defaults = crate::sim::Config::default().gravity;
+        assert!(
+            defaults.expansions,
+            "the default is the fast multipole method"
+        );
+        for expansions in [false, true] {
+            the_walk_matches_direct_summation(defaults, expansions);
+        }
+    }
+
+    fn the_walk_matches_direct_summation(defaults: GravitySettings, expansions: bool) {
+        let force_errors = |n, criterion| force_errors(n, criterion, expansions);
         let mut p99s = vec![];
         for (name, criterion) in [
             ("geometric", Criterion::Geometric(defaults.opening_angle)),
@@ -1466,11 +2504,14 @@ mod tests {
         ] {
             let (err, got, exact) = force_errors(4000, criterion);
             let p99 = percentile(err, 0.99);
-            assert!(p99 < 1e-3, "{name}: 99th percentile {p99:e}");
+            assert!(p99 < 1e-3, "{name}, {expansions}: 99th percentile {p99:e}");
             let perr = (0..got.len())
                 .map(|i| ((got[i].1 - exact[i].1) / exact[i].1).abs())
                 .fold(0.0, f64::max);
-            assert!(perr < 1e-3, "{name}: largest potential error {perr:e}");
+            assert!(
+                perr < 1e-3,
+                "{name}, {expansions}: largest potential error {perr:e}"
+            );
             p99s.push(p99);
         }
         // a wider angle or a looser tolerance is less accurate; θ → 0 opens
@@ -1486,30 +2527,56 @@ mod tests {
 
     #[test]
     fn the_walk_gives_the_same_bits_on_any_thread_count_and_for_any_subset() {
+        for expansions in [false, true] {
+            the_walk_gives_the_same_bits(expansions);
+        }
+    }
+
+    fn the_walk_gives_the_same_bits(expansions: bool) {
         let (pos, mass) = plummer(3000, 11);
-        let run = |threads: usize, wanted: Option<&[bool]>| {
+        let previous: Vec<Vector<3>> = direct_sum(&pos, &mass, 2.0, 0.02)
+            .iter()
+            .map(|f| f.0)
+            .collect();
+        let run = |threads: usize, wanted: Option<&[bool]>, relative: bool| {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
             let mut out = vec![([0.0; 3], 0.0); pos.len()];
             pool.install(|| {
-                let mut tree = Tree::default();
+                let mut tree = Tree {
+                    expansions,
+                    ..Tree::default()
+                };
                 tree.build(&pos, &mass);
-                tree.walk(2.0, 0.02, Opening::Geometric(0.6), wanted);
+                let opening = if relative {
+                    Opening::Relative {
+                        alpha: 1e-3,
+                        previous: &previous,
+                        theta: 0.6,
+                    }
+                } else {
+                    Opening::Geometric(0.6)
+                };
+                tree.walk(2.0, 0.02, opening, wanted);
                 tree.for_each_result(wanted, |i, a, p| out[i] = (*a, p));
             });
             out
         };
-        let one = run(1, None);
-        assert_eq!(one, run(2, None));
-        let wanted: Vec<bool> = (0..pos.len()).map(|i| i % 7 == 3).collect();
-        let some = run(2, Some(&wanted));
-        for i in 0..pos.len() {
-            if wanted[i] {
-                assert_eq!(some[i], one[i]);
-            } else {
-                assert_eq!(some[i], ([0.0; 3], 0.0));
+        for relative in [false, true] {
+            let one = run(1, None, relative);
+            assert_eq!(one, run(2, None, relative));
+            let wanted: Vec<bool> = (0..pos.len()).map(|i| i % 7 == 3).collect();
+            let some = run(2, Some(&wanted), relative);
+            for i in 0..pos.len() {
+                if wanted[i] {
+                    // (with the relative criterion, a node's smallest |a|
+                    // is over all its members, wanted or not)
+                    assert_eq!(some[i], one[i], "{expansions} {relative}");
+                } else {
+                    assert_eq!(some[i], ([0.0; 3], 0.0));
+                }
             }
         }
     }
@@ -1525,6 +2592,7 @@ mod tests {
         ranks: usize,
         criterion: Criterion,
         previous: &[Vector<3>],
+        expansions: bool,
     ) -> (Vec<(Vector<3>, f64)>, Vec<(usize, usize)>) {
         let eps = 0.01;
         let support = SPLINE_SUPPORT_PER_SOFTENING * eps;
@@ -1575,7 +2643,10 @@ mod tests {
                 })
                 .collect();
             let sizes: Vec<usize> = sent.iter().map(Vec::len).collect();
-            let mut tree = Tree::default();
+            let mut tree = Tree {
+                expansions,
+                ..Tree::default()
+            };
             let p: Vec<_> = m.iter().map(|&i| pos[i]).collect();
             let w: Vec<_> = m.iter().map(|&i| mass[i]).collect();
             tree.build(&p, &w);
@@ -1626,18 +2697,31 @@ mod tests {
                 .collect();
             percentile(err, 0.99)
         };
-        for criterion in [
-            Criterion::Geometric(defaults.opening_angle),
-            Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
+        for (criterion, expansions) in [
+            (Criterion::Geometric(defaults.opening_angle), false),
+            (
+                Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
+                false,
+            ),
+            (Criterion::Geometric(defaults.opening_angle), true),
+            (
+                Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
+                true,
+            ),
         ] {
-            let (one, _) = field_by_essential_trees(&pos, &mass, 2, criterion, &previous);
+            let by_ranks = |ranks| {
+                field_by_essential_trees(&pos, &mass, ranks, criterion, &previous, expansions)
+            };
+            let (one, _) = by_ranks(2);
             let serial = error(&one);
             for ranks in [3, 5] {
-                let (got, received) =
-                    field_by_essential_trees(&pos, &mass, ranks, criterion, &previous);
+                let (got, received) = by_ranks(ranks);
                 let p99 = error(&got);
                 // the force accuracy (the trees differ, and so do their errors)
-                assert!(p99 < 1e-3, "{ranks} ranks: {p99:e} (one tree {serial:e})");
+                assert!(
+                    p99 < 1e-3,
+                    "{ranks} ranks, {expansions}: {p99:e} (one tree {serial:e})"
+                );
                 // only what is needed crosses (at 4000 particles, 40-80% of the others')
                 for (r, &(got, others)) in received.iter().enumerate().take(ranks - 1) {
                     assert!(got > 0 && got < others, "slab {r} got {got} of {others}");

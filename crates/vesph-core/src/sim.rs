@@ -148,6 +148,7 @@ impl Default for Config {
                 opening_angle: f64::NAN,
                 force_accuracy: f64::NAN,
                 eta: f64::NAN,
+                expansions: false,
             },
             external: ExternalPotential {
                 kind: ExternalKind::None,
@@ -760,6 +761,7 @@ impl<const D: usize> Simulation<D> {
             (!self.all_active).then_some(&self.is_active[..]),
         );
         let (g, softening) = (gravity.g, gravity.softening);
+        tree.expansions = gravity.expansions;
         self.pool
             .install(|| tree.build(&p.position[..n], &p.mass[..n]));
         // MPI is called from this thread only (the tree's own work runs on the pool)

@@ -621,11 +621,12 @@ fn kernel_values<'py>(
 /// The softened gravitational field of point masses in 3-D, by the engine's
 /// tree at `opening_angle` (0: by direct summation over every pair), on
 /// `threads` threads (0: all cores); with `force_accuracy` > 0 and
-/// `previous` accelerations (N, 3), by the relative criterion against them:
+/// `previous` accelerations (N, 3), by the relative criterion against them;
+/// with `method` "fmm" (cell-cell expansions) or "tree" (`gravity.method`):
 /// (accelerations (N, 3), potentials (N,), seconds). For measuring the
 /// tree's accuracy and cost (`vesph bench --gravity`).
 #[pyfunction]
-#[pyo3(signature = (positions, masses, *, g, softening, opening_angle, force_accuracy=0.0, previous=None, threads=0))]
+#[pyo3(signature = (positions, masses, *, g, softening, opening_angle, force_accuracy=0.0, previous=None, method="fmm", threads=0))]
 #[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn gravity_field<'py>(
     py: Python<'py>,
@@ -636,8 +637,18 @@ fn gravity_field<'py>(
     opening_angle: f64,
     force_accuracy: f64,
     previous: Option<PyReadonlyArray2<'py, f64>>,
+    method: &str,
     threads: usize,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<f64>>, f64)> {
+    let expansions = match method {
+        "fmm" => true,
+        "tree" => false,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "gravity_field: method must be fmm or tree, got {method:?}"
+            )))
+        }
+    };
     let x = vectors::<3>("positions", &positions)?;
     let previous = match &previous {
         Some(a) if force_accuracy > 0.0 => Some(vectors::<3>("previous", a)?),
@@ -664,7 +675,16 @@ fn gravity_field<'py>(
     let (field, seconds) = py
         .detach(|| {
             let relative = previous.as_deref().map(|a| (force_accuracy, a));
-            vesph_core::gravity::field(&x, &m, g, softening, opening_angle, relative, threads)
+            vesph_core::gravity::field(
+                &x,
+                &m,
+                g,
+                softening,
+                opening_angle,
+                relative,
+                expansions,
+                threads,
+            )
         })
         .map_err(to_py)?;
     let n = field.len();
