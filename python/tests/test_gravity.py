@@ -225,3 +225,14 @@ def test_the_gravity_bench_measures_errors_against_direct_summation():
     assert cost["n"] > 200 and cost["gravity_pass"] > 0 and cost["ratio"] == cost["gravity_pass"] / cost["hydro_step"]
     assert set(cost["gravity_pass_by_method"]) == set(bench_gravity.METHODS)
     assert "| fmm | relative alpha = 0.0005 (default) |" in bench_gravity.format_report(acc, cost)
+    # the terms summed: node-node ones by the expansions only, and fewer in all than direct summation's n^2
+    for r in acc["rows"]:
+        assert (r["terms"]["node_node"] > 0) == (r["method"] == "fmm"), r
+        assert 0 < sum(r["terms"].values()) < acc["n"] ** 2
+    sc = bench_gravity.scaling(1, resolutions=(8, 14))
+    assert [r["n"] for r in sc["rows"]] == sorted(r["n"] for r in sc["rows"]) and sc["rows"][0]["per_n_log_n"] == 1.0
+    # the scaled softening is the fixed one in units of the lattice spacing at the default resolution
+    for r in sc["rows"]:
+        scale = sg.DEFAULT_RESOLUTION / r["resolution"] if r["softening"] == "scaled" else 1.0
+        assert r["epsilon"] == pytest.approx(sg.SOFTENING * scale)
+    assert all(r["terms_per_particle"] > 0 for r in sc["rows"]) and "| pass, s |" in bench_gravity.format_scaling(sc)

@@ -178,6 +178,10 @@ def cmd_bench(args) -> int:
     if args.gravity:
         from . import bench_gravity
 
+        if args.scaling:
+            sc = bench_gravity.scaling(threads[0])
+            print(json.dumps(sc, indent=2) if args.json else bench_gravity.format_scaling(sc))
+            return 0
         acc = bench_gravity.accuracy(args.n or 10**5, threads[0])
         cost = bench_gravity.against_hydro(args.resolution if args.resolution != 24 else 124, threads[0])
         print(json.dumps({"accuracy": acc, "against_hydro": cost}, indent=2) if args.json
@@ -299,7 +303,8 @@ def main(argv=None) -> int:
     b.add_argument("--threads", default="1,2", help="comma-separated thread counts (default 1,2)")
     b.add_argument("--steps", type=int, default=5, help="timed steps per case (default 5)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--scaling", action="store_true", help="time per update for N = 10^4 ... 10^7")
+    b.add_argument("--scaling", action="store_true", help="time per update for N = 10^4 ... 10^7 (with --gravity: of "
+                   "one gravity pass on Evrard spheres)")
     b.add_argument("--timesteps", action="store_true",
                    help="individual against global time steps on the 3-D Sedov blast (default scheme ssph)")
     b.add_argument("--gravity", action="store_true",

@@ -39,6 +39,8 @@
 //! potential plus the external one; the total is ½ Σ m_i φ_self,i + Σ m_i
 //! φ_ext,i ([`potential_energy_weight`]).
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rayon::prelude::*;
 
 use crate::comm::Comm;
@@ -280,6 +282,22 @@ pub struct Tree<const D: usize> {
     /// members, and whether one of them is wanted
     node_a_min: Vec<f64>,
     node_wanted: Vec<bool>,
+    /// what the last walk summed ([`Self::interactions`])
+    counts: [AtomicU64; 3],
+}
+
+/// How many terms a walk summed, by kind (for `vesph bench --gravity`'s
+/// interactions per second; the totals do not depend on the thread count).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct InteractionCounts {
+    /// particle–particle pairs: at each wanted particle, every member of the
+    /// leaves its group opened (itself included)
+    pub particle_particle: u64,
+    /// particle–node terms: an accepted node's multipole at a wanted particle
+    pub particle_node: u64,
+    /// node–node terms: a source's multipole added to a sink's local
+    /// expansion (`gravity.method: fmm` only)
+    pub node_node: u64,
 }
 
 impl<const D: usize> Tree<D> {
@@ -516,6 +534,9 @@ impl<const D: usize> Tree<D> {
         let n = self.order.len();
         let mut results = std::mem::take(&mut self.out);
         results.resize(n, ([0.0; D], 0.0));
+        for c in &self.counts {
+            c.store(0, Ordering::Relaxed);
+        }
         let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
         let roots = self.roots();
         if D == 3 && self.expansions && !self.nodes.is_empty() {
@@ -550,6 +571,8 @@ impl<const D: usize> Tree<D> {
                     return;
                 }
                 tree.interaction_list(gr as usize, g, support, opening, &roots, list);
+                let wanted = (start..start + out.len()).filter(|&s| active(s)).count();
+                tree.count(wanted, list.particles(), list.nodes, 0);
                 for (k, o) in out.iter_mut().enumerate() {
                     if active(start + k) {
                         let (mut a, phi) = tree.sum_at(start + k, support, list);
@@ -561,6 +584,29 @@ impl<const D: usize> Tree<D> {
                 }
             });
         self.out = results;
+    }
+
+    /// The terms the last [`Self::walk`] summed, by kind.
+    pub fn interactions(&self) -> InteractionCounts {
+        let [pp, pn, nn] = self.counts.each_ref().map(|c| c.load(Ordering::Relaxed));
+        InteractionCounts {
+            particle_particle: pp,
+            particle_node: pn,
+            node_node: nn,
+        }
+    }
+
+    /// Adds to [`Self::interactions`]: `wanted` particles, each summing
+    /// `particles` pairs and `nodes` multipoles, and `cells` node–node terms.
+    fn count(&self, wanted: usize, particles: usize, nodes: usize, cells: usize) {
+        let add = |k: usize, v: usize| {
+            if v > 0 {
+                self.counts[k].fetch_add(v as u64, Ordering::Relaxed);
+            }
+        };
+        add(0, wanted * particles);
+        add(1, wanted * nodes);
+        add(2, cells);
     }
 
     /// Calls `put(i, acceleration, potential)` for each particle the last
@@ -695,15 +741,13 @@ impl<const D: usize> Tree<D> {
     }
 
     /// (acceleration, potential) per unit G at slot s from the particles of
-    /// `list`'s opened leaves (3-D): Newtonian in single precision
-    /// ([`newtonian_sse`]) for every pair beyond the softening's support,
-    /// then the pairs within it (but slot s itself) in double precision, in
-    /// the order of the list.
+    /// `list`'s opened leaves (3-D), softened, in single precision
+    /// ([`newtonian_sse`]); a pair at r = 0 in single precision is slot s
+    /// itself, left out, or (rarely) another particle, summed in double.
     #[cfg(target_arch = "x86_64")]
     fn near_at(&self, s: usize, support: f64, list: &Interactions) -> (Vector<D>, f64) {
         let x = &self.pos[s];
         let rel: [f32; 3] = std::array::from_fn(|k| (x[k] - list.origin[k]) as f32);
-        let h2 = (support * support) as f32;
         let inv_support = 1.0 / support;
         let (mut acc, mut phi) = ([0.0; D], 0.0);
         let near_pair = |i: usize, acc: &mut Vector<D>, phi: &mut f64| {
@@ -722,7 +766,9 @@ impl<const D: usize> Tree<D> {
                 acc[k] -= m * f * r[k];
             }
         };
-        let (a, p) = newtonian_sse(rel, h2, &list.near, |i| near_pair(i, &mut acc, &mut phi));
+        let (a, p) = newtonian_sse(rel, support as f32, &list.near, |i| {
+            near_pair(i, &mut acc, &mut phi)
+        });
         for k in 0..D {
             acc[k] += a[k];
         }
@@ -863,7 +909,7 @@ impl<const D: usize> Tree<D> {
         let mut shared = Interactions::default();
         let box_centre: Vector<D> = std::array::from_fn(|k| 0.5 * (shape.lo[k] + shape.hi[k]));
         shared.clear(&box_centre);
-        let mut i = 0;
+        let (mut i, mut cells) = (0, 0);
         while i < pending.len() {
             let source = pending[i];
             i += 1;
@@ -874,6 +920,7 @@ impl<const D: usize> Tree<D> {
                 (&self.nodes[b], &self.shapes[b])
             };
             if test.accepts_cell(node, other) {
+                cells += 1;
                 let c = to3(&other.com);
                 local.add_source(
                     std::array::from_fn(|k| centre[k] - c[k]),
@@ -897,6 +944,7 @@ impl<const D: usize> Tree<D> {
             }
         }
         shared.finish(D);
+        self.count(0, 0, 0, cells);
         let mut below = ancestors.to_vec();
         if !shared.columns[D].is_empty() {
             below.push(&shared);
@@ -935,9 +983,13 @@ impl<const D: usize> Tree<D> {
         GROUP_LIST.with_borrow_mut(|list| {
             self.interaction_list(a, ctx.g, ctx.support, ctx.opening, sources, list);
             let start = node.start as usize;
+            let active = |s: usize| ctx.wanted.is_none_or(|w| w[self.order[s] as usize]);
+            let wanted = (start..start + out.len()).filter(|&s| active(s)).count();
+            let nodes = list.nodes + ancestors.iter().map(|l| l.nodes).sum::<usize>();
+            self.count(wanted, list.particles(), nodes, 0);
             for (k, o) in out.iter_mut().enumerate() {
                 let s = start + k;
-                if !ctx.wanted.is_none_or(|w| w[self.order[s] as usize]) {
+                if !active(s) {
                     continue;
                 }
                 let (mut acc, mut phi) = self.sum_at(s, ctx.support, list);
@@ -1348,45 +1400,121 @@ unsafe fn multipoles_avx(x: [f32; 3], columns: &[*const f32; 10], n: usize) -> (
     (acc, phi)
 }
 
-/// The Newtonian terms of the particles at index `i` of `columns` (pointers
-/// to the four `near` columns of [`Interactions`]), one per lane, for the
-/// pairs at r² ≥ `h2`, added to (`ax`, `ay`, `az`, `ph`); the others give
-/// nothing, and the expression is the bit mask of their lanes. Written once
-/// for SSE and AVX, as [`multipole_lanes`].
+/// The terms of the particles at index `i` of `columns` (pointers to the
+/// four `near` columns of [`Interactions`]), one per lane, added to (`ax`,
+/// `ay`, `az`, `ph`): Newtonian beyond the softening's support H (r² ≥
+/// `h2`), the spline within it ([`softened`], in single precision, only where
+/// a lane needs it); a pair at r = 0 gives nothing, and the expression is
+/// the bit mask of those lanes. Written once for SSE and AVX, as
+/// [`multipole_lanes`].
 #[cfg(target_arch = "x86_64")]
-macro_rules! newtonian_lanes {
+macro_rules! particle_lanes {
     ($v:ty, $load:ident, $set1:ident, $add:ident, $sub:ident, $mul:ident, $div:ident, $sqrt:ident,
      $and:ident, $andnot:ident, $or:ident, $at_least:ident, $movemask:ident,
-     $columns:expr, $x:expr, $h2:expr, $i:expr, $ax:ident, $ay:ident, $az:ident, $ph:ident) => {{
+     $columns:expr, $x:expr, $h:expr, $i:expr, $ax:ident, $ay:ident, $az:ident, $ph:ident) => {{
         let load = |k: usize| $load($columns[k].add($i));
+        let (h2, inv_h) = ($h * $h, 1.0 / $h);
         let rx = $sub($set1($x[0]), load(0));
         let ry = $sub($set1($x[1]), load(1));
         let rz = $sub($set1($x[2]), load(2));
         let r2 = $add($add($mul(rx, rx), $mul(ry, ry)), $mul(rz, rz));
-        let far = $at_least(r2, $set1($h2));
+        let far = $at_least(r2, $set1(h2));
         let one = $set1(1.0);
-        let inv_r = $sqrt($div(one, $or($and(far, r2), $andnot(far, one))));
-        let m = $and(far, load(3));
-        let m_inv_r = $mul(m, inv_r);
-        let f = $mul(m_inv_r, $mul(inv_r, inv_r));
-        $ph = $sub($ph, m_inv_r);
+        let blend = |mask: $v, a: $v, b: $v| $or($and(mask, a), $andnot(mask, b));
+        let inv_r = $sqrt($div(one, blend(far, r2, one)));
+        let mass = load(3);
+        let m_inv_r = $mul($and(far, mass), inv_r);
+        let mut f = $mul(m_inv_r, $mul(inv_r, inv_r));
+        let mut p = m_inv_r;
+        let all = (1 << (std::mem::size_of::<$v>() / 4)) - 1;
+        let mut at_zero = 0;
+        if $movemask(far) != all {
+            // within the support: the spline of Hernquist & Katz (1989), as
+            // in `softened`, for 0 < u = r / H < 1 (0 < r² too: a pair at
+            // r = 0, the particle itself, is the caller's)
+            let apart = $at_least(r2, $set1(f32::MIN_POSITIVE));
+            let inside = $andnot(far, apart);
+            at_zero = !$movemask(apart) & all;
+            let u = $mul($sqrt(blend(inside, r2, $set1(0.25 * h2))), $set1(inv_h));
+            let (u2, inv_u) = ($mul(u, u), $div(one, u));
+            let c = |v: f32| $set1(v);
+            let f_inner = $add(
+                c(32.0 / 3.0),
+                $mul(u2, $add(c(-192.0 / 5.0), $mul(c(32.0), u))),
+            );
+            let p_inner = $add(
+                c(-14.0 / 5.0),
+                $mul(
+                    u2,
+                    $add(
+                        c(16.0 / 3.0),
+                        $mul(u2, $add(c(-48.0 / 5.0), $mul(c(32.0 / 5.0), u))),
+                    ),
+                ),
+            );
+            // the outer branch in w = 1 − u, where its terms do not cancel
+            // (in u they do, 50-fold near u = 1)
+            let w = $sub(one, u);
+            let inv_u3 = $mul(inv_u, $mul(inv_u, inv_u));
+            let f_outer = $sub(
+                $add(
+                    c(16.0 / 15.0),
+                    $mul(
+                        w,
+                        $add(
+                            c(16.0 / 5.0),
+                            $mul(w, $add(c(32.0 / 5.0), $mul(w, c(32.0 / 3.0)))),
+                        ),
+                    ),
+                ),
+                $mul(c(1.0 / 15.0), inv_u3),
+            );
+            let k = c(-16.0 / 15.0);
+            let p_outer = $add(
+                $mul(c(1.0 / 15.0), inv_u),
+                $add(
+                    k,
+                    $mul(
+                        w,
+                        $add(
+                            k,
+                            $mul(
+                                w,
+                                $add(
+                                    k,
+                                    $mul(w, $add(k, $mul(w, $add(k, $mul(w, c(32.0 / 15.0)))))),
+                                ),
+                            ),
+                        ),
+                    ),
+                ),
+            );
+            let outer = $at_least(u, c(0.5));
+            let m = $and(inside, mass);
+            let h3 = inv_h * inv_h * inv_h;
+            f = $add(f, $mul($mul(m, c(h3)), blend(outer, f_outer, f_inner)));
+            // (the spline's φ is negative: it enters as −p)
+            p = $sub(p, $mul($mul(m, c(inv_h)), blend(outer, p_outer, p_inner)));
+        }
+        $ph = $sub($ph, p);
         $ax = $sub($ax, $mul(f, rx));
         $ay = $sub($ay, $mul(f, ry));
         $az = $sub($az, $mul(f, rz));
-        !$movemask(far) & ((1 << (std::mem::size_of::<$v>() / 4)) - 1)
+        at_zero
     }};
 }
 
 /// (acceleration, potential) per unit G at `x` (relative to the columns'
 /// origin) from the particles of `columns` (x, y, z, m; [`Interactions`]'s
-/// `near`) beyond the support (r² ≥ `h2`), in single precision, in partial
-/// sums of [`NODES_PER_PARTIAL_SUM`] added in double; `near(i)` hears of
-/// each particle i within the support, in order. In AVX registers where the
-/// processor has them, else in pairs of SSE registers, with the same bits.
+/// `near`), softened with support `h` ([`particle_lanes`]), in single
+/// precision, in partial sums of [`NODES_PER_PARTIAL_SUM`] added in double;
+/// `at_zero(i)` hears of each particle i at r = 0, in order. In AVX
+/// registers where the processor has them, else in pairs of SSE registers,
+/// with the same bits.
 #[cfg(target_arch = "x86_64")]
 fn newtonian_sse(
     x: [f32; 3],
-    h2: f32,
+    h: f32,
     columns: &[Vec<f32>; 4],
     near: impl FnMut(usize),
 ) -> ([f64; 3], f64) {
@@ -1395,10 +1523,10 @@ fn newtonian_sse(
     let columns: [*const f32; 4] = std::array::from_fn(|k| columns[k].as_ptr());
     if std::is_x86_feature_detected!("avx") {
         // SAFETY: the processor has AVX; the columns hold n floats, n a multiple of LANES
-        unsafe { newtonian_avx(x, h2, &columns, n, near) }
+        unsafe { newtonian_avx(x, h, &columns, n, near) }
     } else {
         // SAFETY: SSE is part of x86-64; the columns hold n floats, n a multiple of LANES
-        unsafe { newtonian_two_sse(x, h2, &columns, n, near) }
+        unsafe { newtonian_two_sse(x, h, &columns, n, near) }
     }
 }
 
@@ -1418,7 +1546,7 @@ fn each_lane(mut mask: i32, i: usize, near: &mut impl FnMut(usize)) {
 #[cfg(target_arch = "x86_64")]
 unsafe fn newtonian_two_sse(
     x: [f32; 3],
-    h2: f32,
+    h: f32,
     columns: &[*const f32; 4],
     n: usize,
     mut near: impl FnMut(usize),
@@ -1442,7 +1570,7 @@ unsafe fn newtonian_two_sse(
         let (mut bx, mut by, mut bz, mut bh) = (zero, zero, zero, zero);
         let mut i = start;
         while i < end {
-            let lo = newtonian_lanes!(
+            let lo = particle_lanes!(
                 __m128,
                 _mm_loadu_ps,
                 _mm_set1_ps,
@@ -1458,14 +1586,14 @@ unsafe fn newtonian_two_sse(
                 _mm_movemask_ps,
                 columns,
                 x,
-                h2,
+                h,
                 i,
                 ax,
                 ay,
                 az,
                 ph
             );
-            let hi = newtonian_lanes!(
+            let hi = particle_lanes!(
                 __m128,
                 _mm_loadu_ps,
                 _mm_set1_ps,
@@ -1481,7 +1609,7 @@ unsafe fn newtonian_two_sse(
                 _mm_movemask_ps,
                 columns,
                 x,
-                h2,
+                h,
                 i + 4,
                 bx,
                 by,
@@ -1519,7 +1647,7 @@ fn avx_at_least(
 #[target_feature(enable = "avx")]
 unsafe fn newtonian_avx(
     x: [f32; 3],
-    h2: f32,
+    h: f32,
     columns: &[*const f32; 4],
     n: usize,
     mut near: impl FnMut(usize),
@@ -1539,7 +1667,7 @@ unsafe fn newtonian_avx(
         let (mut ax, mut ay, mut az, mut ph) = (zero, zero, zero, zero);
         let mut i = start;
         while i < end {
-            let mask = newtonian_lanes!(
+            let mask = particle_lanes!(
                 __m256,
                 _mm256_loadu_ps,
                 _mm256_set1_ps,
@@ -1555,7 +1683,7 @@ unsafe fn newtonian_avx(
                 _mm256_movemask_ps,
                 columns,
                 x,
-                h2,
+                h,
                 i,
                 ax,
                 ay,
@@ -2085,6 +2213,8 @@ struct Interactions {
     /// the particle of each entry of `near` ([`Source`]: a slot of this
     /// rank's tree or of [`Forest::pos`])
     near_source: Vec<u32>,
+    /// how many nodes `columns` holds, before the padding
+    nodes: usize,
 }
 
 impl Interactions {
@@ -2103,9 +2233,17 @@ impl Interactions {
             c.clear();
         }
         self.near_source.clear();
+        self.nodes = 0;
+    }
+
+    /// How many particles the opened leaves hold.
+    fn particles(&self) -> usize {
+        let len = |runs: &[(u32, u32)]| runs.iter().map(|&(a, b)| (b - a) as usize).sum::<usize>();
+        len(&self.runs) + len(&self.remote_runs)
     }
 
     fn accept<const D: usize>(&mut self, node: &Node<D>, quad: &[[f64; D]; D]) {
+        self.nodes += 1;
         for k in 0..D {
             self.columns[k].push((node.com[k] - self.origin[k]) as f32);
         }
@@ -2226,11 +2364,21 @@ pub fn direct_sum<const D: usize>(
         .collect()
 }
 
+/// One measured evaluation of the field ([`field`]).
+pub struct MeasuredField<const D: usize> {
+    /// (acceleration, potential) per particle
+    pub field: Vec<(Vector<D>, f64)>,
+    /// wall-clock seconds of the build and the walk
+    pub seconds: f64,
+    /// the terms summed (by direct summation: n² particle pairs)
+    pub counts: InteractionCounts,
+}
+
 /// The field of `positions` with `masses` by the tree at opening angle
 /// `theta` (0: by [`direct_sum`]), or with `relative` = (α, previous
 /// accelerations) by the relative criterion, with or without the cell–cell
 /// `expansions` ([`Tree::expansions`]); on `threads` threads (0: all
-/// cores): (acceleration, potential) per particle, and the seconds it took.
+/// cores).
 #[allow(clippy::too_many_arguments)]
 pub fn field<const D: usize>(
     positions: &[Vector<D>],
@@ -2241,15 +2389,20 @@ pub fn field<const D: usize>(
     relative: Option<(f64, &[Vector<D>])>,
     expansions: bool,
     threads: usize,
-) -> crate::Result<(Vec<(Vector<D>, f64)>, f64)> {
+) -> crate::Result<MeasuredField<D>> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| crate::Error::invalid(format!("cannot start {threads} threads: {e}")))?;
     Ok(pool.install(|| {
         let clock = std::time::Instant::now();
-        let out = if theta == 0.0 {
-            direct_sum(positions, masses, g, softening)
+        let (out, counts) = if theta == 0.0 {
+            let n = positions.len() as u64;
+            let counts = InteractionCounts {
+                particle_particle: n * n,
+                ..InteractionCounts::default()
+            };
+            (direct_sum(positions, masses, g, softening), counts)
         } else {
             let mut out = vec![([0.0; D], 0.0); positions.len()];
             let mut tree = Tree {
@@ -2267,9 +2420,13 @@ pub fn field<const D: usize>(
             };
             tree.walk(g, softening, opening, None);
             tree.for_each_result(None, |i, a, p| out[i] = (*a, p));
-            out
+            (out, tree.interactions())
         };
-        (out, clock.elapsed().as_secs_f64())
+        MeasuredField {
+            field: out,
+            seconds: clock.elapsed().as_secs_f64(),
+            counts,
+        }
     }))
 }
 
@@ -2521,8 +2678,12 @@ mod tests {
         let (loose, _, _) = force_errors(4000, Criterion::Relative(1e-2, 0.3));
         assert!(percentile(loose, 0.99) > 3.0 * p99s[1]);
         let (tight, _, _) = force_errors(4000, Criterion::Geometric(1e-3));
-        // (the few nodes accepted even so are summed in single precision)
-        assert!(percentile(tight, 1.0) < 1e-6);
+        // (the few nodes accepted even so, and the particles, are summed in
+        // single precision: 2.7e-7 of |a| at the 99th percentile, and
+        // 1.3e-5 at most, near the centre, where the pairs' forces nearly
+        // cancel: f32's 6e-8 times Σ |pair force| / |a|)
+        assert!(percentile(tight.clone(), 0.99) < 1e-6);
+        assert!(percentile(tight, 1.0) < 1e-4);
     }
 
     #[test]
@@ -2544,7 +2705,7 @@ mod tests {
                 .build()
                 .unwrap();
             let mut out = vec![([0.0; 3], 0.0); pos.len()];
-            pool.install(|| {
+            let counts = pool.install(|| {
                 let mut tree = Tree {
                     expansions,
                     ..Tree::default()
@@ -2561,14 +2722,25 @@ mod tests {
                 };
                 tree.walk(2.0, 0.02, opening, wanted);
                 tree.for_each_result(wanted, |i, a, p| out[i] = (*a, p));
+                tree.interactions()
             });
-            out
+            (out, counts)
         };
         for relative in [false, true] {
-            let one = run(1, None, relative);
-            assert_eq!(one, run(2, None, relative));
+            let (one, counts) = run(1, None, relative);
+            assert_eq!((one.clone(), counts), run(2, None, relative));
+            // the terms: cell–cell ones only with the expansions, and fewer
+            // in all than half the n² pairs of direct summation (at n = 3000
+            // and θ = 0.6 the walk does about 0.3 n²)
+            let n = pos.len() as u64;
+            assert_eq!(counts.node_node > 0, expansions);
+            let total = counts.particle_particle + counts.particle_node + counts.node_node;
+            assert!(
+                counts.particle_particle > n && total < n * n / 2,
+                "{counts:?}"
+            );
             let wanted: Vec<bool> = (0..pos.len()).map(|i| i % 7 == 3).collect();
-            let some = run(2, Some(&wanted), relative);
+            let (some, _) = run(2, Some(&wanted), relative);
             for i in 0..pos.len() {
                 if wanted[i] {
                     // (with the relative criterion, a node's smallest |a|

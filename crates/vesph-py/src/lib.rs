@@ -623,7 +623,8 @@ fn kernel_values<'py>(
 /// `threads` threads (0: all cores); with `force_accuracy` > 0 and
 /// `previous` accelerations (N, 3), by the relative criterion against them;
 /// with `method` "fmm" (cell-cell expansions) or "tree" (`gravity.method`):
-/// (accelerations (N, 3), potentials (N,), seconds). For measuring the
+/// (accelerations (N, 3), potentials (N,), seconds, the terms summed:
+/// {"particle_particle", "particle_node", "node_node"}). For measuring the
 /// tree's accuracy and cost (`vesph bench --gravity`).
 #[pyfunction]
 #[pyo3(signature = (positions, masses, *, g, softening, opening_angle, force_accuracy=0.0, previous=None, method="fmm", threads=0))]
@@ -639,7 +640,12 @@ fn gravity_field<'py>(
     previous: Option<PyReadonlyArray2<'py, f64>>,
     method: &str,
     threads: usize,
-) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<f64>>, f64)> {
+) -> PyResult<(
+    Bound<'py, PyAny>,
+    Bound<'py, PyArray1<f64>>,
+    f64,
+    Bound<'py, PyDict>,
+)> {
     let expansions = match method {
         "fmm" => true,
         "tree" => false,
@@ -672,7 +678,11 @@ fn gravity_field<'py>(
             "gravity_field needs softening > 0, g > 0 and 0 <= opening_angle < 1; got {softening}, {g}, {opening_angle}"
         )));
     }
-    let (field, seconds) = py
+    let vesph_core::gravity::MeasuredField {
+        field,
+        seconds,
+        counts,
+    } = py
         .detach(|| {
             let relative = previous.as_deref().map(|a| (force_accuracy, a));
             vesph_core::gravity::field(
@@ -687,6 +697,10 @@ fn gravity_field<'py>(
             )
         })
         .map_err(to_py)?;
+    let terms = PyDict::new(py);
+    terms.set_item("particle_particle", counts.particle_particle)?;
+    terms.set_item("particle_node", counts.particle_node)?;
+    terms.set_item("node_node", counts.node_node)?;
     let n = field.len();
     let acc: Vec<f64> = field.iter().flat_map(|f| f.0).collect();
     let pot: Vec<f64> = field.iter().map(|f| f.1).collect();
@@ -694,6 +708,7 @@ fn gravity_field<'py>(
         acc.into_pyarray(py).reshape([n, 3])?.into_any(),
         pot.into_pyarray(py),
         seconds,
+        terms,
     ))
 }
 
