@@ -87,6 +87,20 @@ def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme, individua
     assert np.abs(angular_momentum(p)).max() < 2e-3 * r_cross_v
 
 
+def test_lagrangian_disph_holds_the_polytrope_in_equilibrium():
+    # issue 17 item 3's bounds (r90 within 2%, central density within 5%), here at 2176 particles and
+    # t = 3 (three dynamical times) for the suite's time; disph's Lagrangian law (F46), (F47) measured
+    # +1.1% / +2.1% (the notes' law +7.2% / +9.5%; docs/schemes/disph.md)
+    sim = Simulation.from_problem("polytrope", resolution=16, **{"scheme.name": "disph", "scheme.law": "lagrangian",
+                                                                 "time.end": 3.0, "run.threads": 1})
+    e0 = sim.totals["energy"]
+    sim.run()
+    p = sim.particles
+    m = sg.polytrope_metrics({"positions": p.positions, "masses": p.masses, "densities": p.densities}, 3.0, None)
+    assert abs(m["r90_error"]) < 0.02 and abs(m["central_density_error"]) < 0.05, m
+    assert abs(sim.totals["energy"] / e0 - 1) < 1e-3
+
+
 def test_a_circular_orbit_in_a_point_mass_potential_stays_circular():
     # a cold ring of particles in the plane z = 0 around a point mass M = 2 at (0.5, 0, 0), hydro off,
     # each on its circular orbit v = (G M / r)^(1/2): after one period every radius is kept

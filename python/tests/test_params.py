@@ -128,7 +128,8 @@ def test_scheme_specific_keys_accepted_for_their_scheme():
     assert v.section("scheme") == {"name": "volume", "solver": "sor", "omega": 1.5, "sweeps": 2,
                                    "max_sweeps": 1000, "tolerance": 1e-2, "h_mode": "adaptive",
                                    "volume_floor": 0.25}
-    assert set(load_params().section("scheme")) == {"name"}
+    assert load_params().section("scheme") == {"name": "disph", "law": "notes"}
+    assert load_params(text="scheme:\n  name: ssph\n").section("scheme") == {"name": "ssph"}
 
 
 def test_scheme_specific_keys_rejected_for_another_scheme():

@@ -117,7 +117,7 @@ impl Default for Config {
     /// The defaults of the settings table (`sim/config.rs`).
     fn default() -> Self {
         Config {
-            scheme: SchemeChoice::Disph,
+            scheme: SchemeChoice::Disph(crate::scheme::DisphSettings::default()),
             kernel: KernelKind::CubicSpline,
             gamma: f64::NAN,
             eos: EosChoice::Ideal,

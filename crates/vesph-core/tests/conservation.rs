@@ -7,7 +7,9 @@
 
 mod common;
 
-use vesph_core::scheme::{PaSettings, SchemeChoice, VolumeSettings, VolumeSolver};
+use vesph_core::scheme::{
+    DisphLaw, DisphSettings, PaSettings, SchemeChoice, VolumeSettings, VolumeSolver,
+};
 use vesph_core::sim::{Config, Simulation};
 
 fn config(scheme: SchemeChoice, dt: f64) -> Config {
@@ -121,15 +123,30 @@ fn ssph_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
 }
 #[test]
 fn disph_conserves_momentum_and_energy_error_falls_as_dt_squared_1d() {
-    check_scheme::<1>(SchemeChoice::Disph);
+    check_scheme::<1>(SchemeChoice::Disph(DisphSettings::default()));
 }
 #[test]
 fn disph_conserves_momentum_and_energy_error_falls_as_dt_squared_2d() {
-    check_scheme::<2>(SchemeChoice::Disph);
+    check_scheme::<2>(SchemeChoice::Disph(DisphSettings::default()));
 }
 #[test]
 fn disph_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
-    check_scheme::<3>(SchemeChoice::Disph);
+    check_scheme::<3>(SchemeChoice::Disph(DisphSettings::default()));
+}
+
+/// disph with the Lagrangian law (F46), (F47): the kernels at each own h
+fn lagrangian_disph() -> SchemeChoice {
+    SchemeChoice::Disph(DisphSettings {
+        law: DisphLaw::Lagrangian,
+    })
+}
+#[test]
+fn lagrangian_disph_conserves_momentum_and_energy_error_falls_as_dt_squared_2d() {
+    check_scheme::<2>(lagrangian_disph());
+}
+#[test]
+fn lagrangian_disph_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
+    check_scheme::<3>(lagrangian_disph());
 }
 
 #[test]

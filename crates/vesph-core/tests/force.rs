@@ -29,7 +29,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use vesph_core::scheme::{PaSettings, SchemeChoice, VolumeSettings};
+use vesph_core::scheme::{DisphLaw, DisphSettings, PaSettings, SchemeChoice, VolumeSettings};
 use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::{Kernel, KernelKind};
 
@@ -38,7 +38,13 @@ const GAMMA: f64 = 5.0 / 3.0;
 fn schemes() -> Vec<(&'static str, SchemeChoice)> {
     vec![
         ("ssph", SchemeChoice::Ssph),
-        ("disph", SchemeChoice::Disph),
+        ("disph", SchemeChoice::Disph(DisphSettings::default())),
+        (
+            "disph (lagrangian)",
+            SchemeChoice::Disph(DisphSettings {
+                law: DisphLaw::Lagrangian,
+            }),
+        ),
         (
             "pa",
             SchemeChoice::PressurePower(PaSettings {
@@ -297,7 +303,12 @@ fn force_pass_gives_minus_grad_p_over_rho_to_second_order_in_h() {
             .collect();
         // h/dx is the same at every n (fixed η), so is the lattice factor
         let (s, g) = lattice_sums(kind, runs[2].1.h_dx);
-        let lattice = if name == "ssph" { 1.0 } else { g / s };
+        // (the grad-h factor of ssph and of the Lagrangian disph cancels the lattice factor, F22)
+        let lattice = if name == "ssph" || name == "disph (lagrangian)" {
+            1.0
+        } else {
+            g / s
+        };
         let mut excess = Vec::new();
         for (n, r) in &runs {
             let kh = 2.0 * PI * r.h_dx / *n as f64;
@@ -320,9 +331,9 @@ fn force_pass_gives_minus_grad_p_over_rho_to_second_order_in_h() {
             assert!(r.shape < 1e-3, "{name} {n}³: shape error {:e}", r.shape);
             // the kernel smooths the pressure gradient at most once (disph and pa
             // smooth P itself too, but the p_i term of (p_i + p_j) undoes it at
-            // leading order), and always damps it
+            // leading order), and damps it (but in the Lagrangian disph, (F46))
             assert!(
-                e > 0.0 && e < 1.02 * smoothing,
+                (e > 0.0 || name == "disph (lagrangian)") && e.abs() < 1.02 * smoothing,
                 "{name} {n}³: L - a/a_exact = {e:e}, 1 - Ŵ(k) = {smoothing:e}"
             );
             excess.push(e);
@@ -338,8 +349,11 @@ fn force_pass_gives_minus_grad_p_over_rho_to_second_order_in_h() {
             limit - 1.0,
             lattice - 1.0
         );
-        for f in falls {
-            assert!(f > 3.0, "{name}: error {excess:?} falls slower than h²");
+        // (the Lagrangian disph overshoots, +4.7%, +1.8%, +0.48% at 8³, 16³, 32³, and
+        // reaches second order only from 16³: 2.7× then 3.7×)
+        let asymptotic = if name == "disph (lagrangian)" { 1 } else { 0 };
+        for f in &falls[asymptotic..] {
+            assert!(*f > 3.0, "{name}: error {excess:?} falls slower than h²");
         }
         assert!(
             (limit - lattice).abs() < 1e-3,

@@ -8,7 +8,8 @@ use vesph_core::error::ErrorKind;
 use vesph_core::geometry::SimBox;
 use vesph_core::kernel::KernelKind;
 use vesph_core::scheme::{
-    PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver, ZUpdate,
+    DisphSettings, PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver,
+    ZUpdate,
 };
 use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::viscosity::{density_scale, smoothing_length_density};
@@ -282,7 +283,7 @@ fn pa_with_alpha_one_reproduces_disph_to_round_off() {
         by_id.sort_by_key(|t| t.0);
         (sim.time, by_id)
     };
-    let (t1, a) = run(SchemeChoice::Disph);
+    let (t1, a) = run(SchemeChoice::Disph(DisphSettings::default()));
     let (t2, b) = run(SchemeChoice::PressurePower(PaSettings {
         alpha: 1.0,
         ..PaSettings::default()
@@ -529,7 +530,7 @@ fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
     // (name, scheme, whether its h follows V)
     let schemes = [
         ("ssph", SchemeChoice::Ssph, true),
-        ("disph", SchemeChoice::Disph, true),
+        ("disph", SchemeChoice::Disph(DisphSettings::default()), true),
         (
             "pa",
             SchemeChoice::PressurePower(PaSettings::default()),

@@ -5,7 +5,8 @@
 //! (`vesph._engine.schemes()`) instead of keeping their own.
 
 use super::{
-    PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings, VolumeSolver, ZUpdate,
+    DisphLaw, DisphSettings, PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings,
+    VolumeSolver, ZUpdate,
 };
 use crate::error::{Error, Result};
 use crate::kernel::KernelKind;
@@ -123,11 +124,12 @@ pub const SCHEMES: &[SchemeInfo] = &[
     },
     SchemeInfo {
         name: "disph",
-        summary: "energy-weighted, density-independent SPH (the notes' form)",
+        summary:
+            "energy-weighted, density-independent SPH (the notes' form, or the Lagrangian one)",
         weight: &[(Quantity::ThermalEnergy, Power::Fixed(1.0))],
         default_kernel: KernelKind::CubicSpline,
         dissipation: FAMILY_DISSIPATION,
-        keys: &[],
+        keys: DisphSettings::KEYS,
     },
     SchemeInfo {
         name: "pa",
@@ -165,7 +167,7 @@ impl SchemeChoice {
     pub fn info(&self) -> &'static SchemeInfo {
         let name = match self {
             SchemeChoice::Ssph => "ssph",
-            SchemeChoice::Disph => "disph",
+            SchemeChoice::Disph(_) => "disph",
             SchemeChoice::PressurePower(_) => "pa",
             SchemeChoice::Volume(_) => "volume",
         };
@@ -186,6 +188,9 @@ impl SchemeChoice {
             SchemeChoice::Volume(s) if VolumeSettings::KEYS.iter().any(|k| k.name == key) => {
                 s.set(key, v)
             }
+            SchemeChoice::Disph(s) if DisphSettings::KEYS.iter().any(|k| k.name == key) => {
+                s.set(key, v)
+            }
             _ => Err(not_here()),
         }
     }
@@ -197,6 +202,39 @@ fn default_of(keys: &[Key], name: &str) -> Value {
         .find(|k| k.name == name)
         .map(|k| k.default.value())
         .expect("a key of the table")
+}
+
+impl Settings for DisphSettings {
+    const PREFIX: &'static str = "scheme.";
+    #[rustfmt::skip]
+    const KEYS: &'static [Key] = &[
+        Key::new("law", Default::Text("notes"), Rule::OneOf(&["notes", "lagrangian"]), "the pair law: notes = the notes' (F14), (F11) with the symmetrised kernel; lagrangian = the published DISPH from the Lagrangian with grad-h terms (Saitoh & Makino 2013), (F46), (F47): each kernel at its own h, which keeps a self-gravitating star in equilibrium (docs/gravity.md)"),
+    ];
+
+    fn get(&self, name: &str) -> Value {
+        match name {
+            "law" => Value::Text(
+                match self.law {
+                    DisphLaw::Notes => "notes",
+                    DisphLaw::Lagrangian => "lagrangian",
+                }
+                .into(),
+            ),
+            _ => unreachable!("disph has no setting {name}"),
+        }
+    }
+
+    fn put(&mut self, name: &str, v: &Value) {
+        match name {
+            "law" => {
+                self.law = match v.as_text() {
+                    "lagrangian" => DisphLaw::Lagrangian,
+                    _ => DisphLaw::Notes,
+                }
+            }
+            _ => unreachable!("disph has no setting {name}"),
+        }
+    }
 }
 
 impl Settings for PaSettings {

@@ -6,12 +6,64 @@
 
 use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::error::Result;
-use crate::force::ForcePass;
+use crate::force::{ForcePass, PairLaw};
+use crate::particles::Particles;
+
+/// Which pair law `disph` moves its particles with (`scheme.law`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DisphLaw {
+    /// the notes' law with the symmetrised kernel, (F14), (F11), (F17)
+    #[default]
+    Notes,
+    /// the law derived from the Lagrangian with grad-h terms, as published
+    /// (Saitoh & Makino 2013), (F46), (F47): [`LagrangianDisphLaw`]
+    Lagrangian,
+}
+
+/// `disph`'s own settings (`scheme.*`; the table is in `catalogue.rs`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DisphSettings {
+    /// the pair law (`scheme.law`)
+    pub law: DisphLaw,
+}
 
 /// Energy-weighted DISPH (`disph`): Z = U, volumes V = U/q, and the notes'
-/// pair law [`super::VolumeElementLaw`] (formulations.md (F14), (F11)).
+/// pair law [`super::VolumeElementLaw`] (formulations.md (F14), (F11)), or
+/// the Lagrangian one ([`LagrangianDisphLaw`]).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct Disph;
+pub struct Disph {
+    /// its settings (`scheme.*`)
+    pub settings: DisphSettings,
+}
+
+/// The DISPH pair law derived from the Lagrangian with grad-h terms
+/// (Saitoh & Makino 2013, ApJ 768, 44; Hopkins 2013, MNRAS 428, 2840, eq. 11
+/// with x = U, y = q): each kernel at its own h, with the grad-h factor f of
+/// its own particle (formulations.md (F46), (F47)),
+///   m_i dv_i/dt = -Σ_j V_i V_j [p_j f_i ∇_i W(h_i) + p_i f_j ∇_i W(h_j)]   (F46)
+///   dU_i/dt     =  Σ_j V_i V_j p_j f_i v_ij·∇_i W(h_i)                    (F47)
+/// with f_i = [1 + h_i/(D q_i) ∂q_i/∂h_i]^(-1) from the smoothing pass (h is
+/// set by q itself, h = η (U/q)^(1/D), so f has the form of (F20)).
+pub struct LagrangianDisphLaw;
+
+impl<const D: usize> PairLaw<D> for LagrangianDisphLaw {
+    #[inline(always)]
+    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
+        let vv = p.volume[i] * p.volume[j];
+        let own = p.pressure[j] * p.grad_h[i] * gi;
+        let other = p.pressure[i] * p.grad_h[j] * gj;
+        // (own + other is other + own bit for bit: c is symmetric)
+        ((own + other) * vv, own * vv)
+    }
+
+    #[inline(always)]
+    fn pair_both(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64, f64) {
+        let vv = p.volume[i] * p.volume[j];
+        let own = p.pressure[j] * p.grad_h[i] * gi;
+        let other = p.pressure[i] * p.grad_h[j] * gj;
+        ((own + other) * vv, own * vv, other * vv)
+    }
+}
 
 impl<const D: usize> Scheme<D> for Disph {
     fn name(&self) -> &'static str {
@@ -19,7 +71,10 @@ impl<const D: usize> Scheme<D> for Disph {
     }
 
     fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
-        pass.run(&VolumeElementLaw)
+        match self.settings.law {
+            DisphLaw::Notes => pass.run(&VolumeElementLaw),
+            DisphLaw::Lagrangian => pass.run(&LagrangianDisphLaw),
+        }
     }
 
     fn local_volumes(&self) -> bool {

@@ -14,7 +14,7 @@ mod ssph;
 mod volume;
 
 pub use catalogue::{Dissipation, Power, Quantity, SchemeInfo, GRAVITY_DISSIPATION, SCHEMES};
-pub use disph::Disph;
+pub use disph::{Disph, DisphLaw, DisphSettings};
 pub use pa::{PaSettings, PaSolver, PressurePower, Relaxation, ZUpdate};
 pub use ssph::Ssph;
 pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
@@ -203,7 +203,7 @@ pub enum SchemeChoice {
     /// standard SPH, Z = m (`ssph`)
     Ssph,
     /// energy-weighted DISPH, Z = U (`disph`)
-    Disph,
+    Disph(DisphSettings),
     /// pressure-power SPH, y = p^α (`pa`, formulations.md §3)
     PressurePower(PaSettings),
     /// the volume scheme, Σ_j V_j W_ij = 1 (`volume`, formulations.md §4)
@@ -215,7 +215,7 @@ impl SchemeChoice {
     pub fn from_name(name: &str) -> std::result::Result<Self, String> {
         match name {
             "ssph" => Ok(SchemeChoice::Ssph),
-            "disph" => Ok(SchemeChoice::Disph),
+            "disph" => Ok(SchemeChoice::Disph(DisphSettings::default())),
             "pa" => Ok(SchemeChoice::PressurePower(PaSettings::default())),
             "volume" => Ok(SchemeChoice::Volume(VolumeSettings::default())),
             other => {
@@ -241,7 +241,7 @@ impl SchemeChoice {
     pub fn build<const D: usize>(&self) -> Box<dyn Scheme<D>> {
         match self {
             SchemeChoice::Ssph => Box::new(Ssph),
-            SchemeChoice::Disph => Box::new(Disph),
+            SchemeChoice::Disph(s) => Box::new(Disph { settings: *s }),
             SchemeChoice::PressurePower(s) => Box::new(PressurePower::new(s.clone())),
             SchemeChoice::Volume(s) => Box::new(VolumeScheme::new(s.clone())),
         }
