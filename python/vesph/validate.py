@@ -109,6 +109,18 @@ KH_END = 1.5
 #: the schemes run with the converging settings: standard SPH beside the two density-independent ones
 #: that measured best (at 64: ssph 36% low at t = 1.5, disph 8%, pa 5%)
 KH_CONVERGING = ("ssph", "disph", "pa:0.25")
+POLYTROPE_SETUP = ("The n = 1 polytrope (M = R = G = 1, γ = 2) from the Lane–Emden solution, on a stretched "
+                   "lattice, softening 0.01; its dynamical time is 1 (quick mode: t = 3, the full suite t = 10). The "
+                   "thresholds are checked at the finest resolution (the full suite's 27 is issue 17's 10^4 "
+                   "particles); 16 gives the convergence order.")
+
+
+def _polytrope_thresholds(schemes):
+    """Issue 17 item 3's bounds on the polytrope, for `schemes`."""
+    return [Threshold("abs_r90_error", "<", 0.02, schemes, "issue 17 item 3: the radius within 2% (the radius "
+                      "holding 90% of the mass, against Lane–Emden's)"),
+            Threshold("abs_central_density_error", "<", 0.05, schemes, "issue 17 item 3: the central density "
+                      "within 5% (the innermost 1% of the mass, against Lane–Emden's)")]
 KH_TARGET = ("issue 14 item 4: M(t) within 10% of the reference by t = 1.5 at 256 (the reference: a converged "
              "grid run, vesph.exact.kh)")
 CONV = ("ssph", "disph", "pa:0.25", "pa:0.1")
@@ -310,14 +322,11 @@ SUITE = [
                      Threshold("abs_energy_drift", "<", 0.005, ("disph",), SELF_GRAVITY_ENERGY, "all")]),
     Case("polytrope", 3, (16,), (16, 27), end_quick=3.0, end_full=10.0, figure="radial", order_metric="r90_error",
          full_skip={"volume": VOLUME_UNDER_GRAVITY, "pa:0.25@27": PA_POLYTROPE},
-         setup="The n = 1 polytrope (M = R = G = 1, γ = 2) from the Lane–Emden solution, on a stretched lattice, "
-         "softening 0.01; its dynamical time is 1 (quick mode: t = 3, the full suite t = 10). The thresholds are "
-         "checked at the finest resolution (the full suite's 27 is issue 17's 10^4 particles); 16 gives the "
-         "convergence order.",
-         thresholds=[Threshold("abs_r90_error", "<", 0.02, DEFAULT_SCHEMES, "issue 17 item 3: the radius within "
-                               "2% (the radius holding 90% of the mass, against Lane–Emden's)"),
-                     Threshold("abs_central_density_error", "<", 0.05, DEFAULT_SCHEMES, "issue 17 item 3: the central "
-                               "density within 5% (the innermost 1% of the mass, against Lane–Emden's)")]),
+         setup=POLYTROPE_SETUP, thresholds=_polytrope_thresholds(DEFAULT_SCHEMES)),
+    Case("polytrope", 3, (16,), (16, 27), end_quick=3.0, end_full=10.0, figure="radial", order_metric="r90_error",
+         name="polytrope-3d-lagrangian", schemes=("disph",), extra=("scheme.law=lagrangian",),
+         setup=POLYTROPE_SETUP + " disph with its Lagrangian pair law (scheme.law: lagrangian, formulations.md "
+         "(F46), (F47)).", thresholds=_polytrope_thresholds(("disph",))),
     Case("evrard", 3, (27,), (12, 27), figure="radial", order_metric="l1_rho",
          setup="Evrard's (1988) collapse, ρ = 1/(2πr), u = 0.05, γ = 5/3, G = M = R = 1, softening 0.01, "
          "t = 0.8, about 10^4 particles; against the 1-D Lagrangian reference of vesph.exact.evrard at 5000 "
