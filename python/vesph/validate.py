@@ -109,18 +109,6 @@ KH_END = 1.5
 #: the schemes run with the converging settings: standard SPH beside the two density-independent ones
 #: that measured best (at 64: ssph 36% low at t = 1.5, disph 8%, pa 5%)
 KH_CONVERGING = ("ssph", "disph", "pa:0.25")
-POLYTROPE_SETUP = ("The n = 1 polytrope (M = R = G = 1, γ = 2) from the Lane–Emden solution, on a stretched "
-                   "lattice, softening 0.01; its dynamical time is 1 (quick mode: t = 3, the full suite t = 10). The "
-                   "thresholds are checked at the finest resolution (the full suite's 27 is issue 17's 10^4 "
-                   "particles); 16 gives the convergence order.")
-
-
-def _polytrope_thresholds(schemes):
-    """Issue 17 item 3's bounds on the polytrope, for `schemes`."""
-    return [Threshold("abs_r90_error", "<", 0.02, schemes, "issue 17 item 3: the radius within 2% (the radius "
-                      "holding 90% of the mass, against Lane–Emden's)"),
-            Threshold("abs_central_density_error", "<", 0.05, schemes, "issue 17 item 3: the central density "
-                      "within 5% (the innermost 1% of the mass, against Lane–Emden's)")]
 KH_TARGET = ("issue 14 item 4: M(t) within 10% of the reference by t = 1.5 at 256 (the reference: a converged "
              "grid run, vesph.exact.kh)")
 CONV = ("ssph", "disph", "pa:0.25", "pa:0.1")
@@ -227,6 +215,20 @@ def _sedov_case(dim: int, quick: tuple, full: tuple) -> Case:
                             Threshold("abs_energy_drift", "<", 1e-3, EVERY, "total energy is conserved (the "
                                       "Euler equations); issue 13 item 3", "all"),
                             _pa_iterations()])
+
+
+POLYTROPE_SETUP = ("The n = 1 polytrope (M = R = G = 1, γ = 2) from the Lane–Emden solution, on a stretched "
+                   "lattice, softening 0.01; its dynamical time is 1 (quick mode: t = 3, the full suite t = 10). The "
+                   "thresholds are checked at the finest resolution (the full suite's 27 is issue 17's 10^4 "
+                   "particles); 16 gives the convergence order.")
+
+
+def _polytrope_thresholds(schemes):
+    """Issue 17 item 3's bounds on the polytrope, for `schemes`."""
+    return [Threshold("abs_r90_error", "<", 0.02, schemes, "issue 17 item 3: the radius within 2% (the radius "
+                      "holding 90% of the mass, against Lane–Emden's)"),
+            Threshold("abs_central_density_error", "<", 0.05, schemes, "issue 17 item 3: the central density "
+                      "within 5% (the innermost 1% of the mass, against Lane–Emden's)")]
 
 
 SUITE = [
