@@ -87,6 +87,20 @@ def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme, individua
     assert np.abs(angular_momentum(p)).max() < 2e-3 * r_cross_v
 
 
+def test_the_mutual_walk_conserves_linear_momentum_to_round_off_on_the_evrard_collapse():
+    # issue 17 item 2 with gravity.method: mutual (Dehnen's symmetric method): the hydro pairs and the
+    # gravity interactions both come in pairs, so the momentum left is rounding: 1.1e-10 of
+    # sum m |v| at t = 0.5 (the one-sided fmm: 8.3e-6, its force error's)
+    sim = Simulation.from_problem("evrard", resolution=12, **{"scheme.name": "disph", "time.end": 0.5,
+                                                              "run.threads": 1, "gravity.method": "mutual"})
+    e0 = sim.totals["energy"]
+    sim.run()
+    t, p = sim.totals, sim.particles
+    assert abs(t["energy"] - e0) < 2e-3 * abs(e0)
+    scale = (p.masses * np.sqrt((p.velocities**2).sum(axis=1))).sum()
+    assert np.abs(t["momentum"]).max() < 1e-9 * scale
+
+
 def test_lagrangian_disph_holds_the_polytrope_in_equilibrium():
     # issue 17 item 3's bounds (r90 within 2%, central density within 5%), here at 2176 particles and
     # t = 3 (three dynamical times) for the suite's time; disph's Lagrangian law (F46), (F47) measured
@@ -241,8 +255,14 @@ def test_the_gravity_bench_measures_errors_against_direct_summation():
     assert "| fmm | relative alpha = 0.0005 (default) |" in bench_gravity.format_report(acc, cost)
     # the terms summed: node-node ones by the expansions only, and fewer in all than direct summation's n^2
     for r in acc["rows"]:
-        assert (r["terms"]["node_node"] > 0) == (r["method"] == "fmm"), r
+        assert (r["terms"]["node_node"] > 0) == (r["method"] != "tree"), r
         assert 0 < sum(r["terms"].values()) < acc["n"] ** 2
+        # the mutual walk pairs its forces: a net force at the single-precision pairs' rounding
+        # (issue 17 item 2); the one-sided walks' is their force error's
+        if r["method"] == "mutual":
+            assert r["net_force"] < 1e-8, r
+        else:
+            assert 1e-8 < r["net_force"] < 1e-2, r
     sc = bench_gravity.scaling(1, resolutions=(8, 14))
     assert [r["n"] for r in sc["rows"]] == sorted(r["n"] for r in sc["rows"]) and sc["rows"][0]["per_n_log_n"] == 1.0
     # the scaled softening is the fixed one in units of the lattice spacing at the default resolution

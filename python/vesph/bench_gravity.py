@@ -5,8 +5,9 @@
    |a_tree - a_direct| / |a_direct| for each geometric opening angle θ, and for each tolerance α of
    the relative criterion (walked against the field of the geometric pass at the default θ, as a
    run's passes are walked against the last one), with the seconds per pass and the particles per
-   second per core; for each `gravity.method` (fmm: cell-cell expansions above the groups; tree:
-   every group walks the whole tree).
+   second per core, and the net force |Σ m a| / Σ m |a| (zero for forces that come in pairs); for
+   each `gravity.method` (fmm: one-sided cell-cell expansions above the groups; mutual: every node
+   pair decided once for both, Dehnen's symmetric method; tree: every group walks the whole tree).
 2. **Cost against hydro**: one gravity pass at the defaults, by each method, against one disph hydro
    step, on the same particles (an Evrard sphere), in one process.
 3. **Scaling** (`--scaling`): one pass at the defaults on Evrard spheres of 10^4 to 10^7 particles,
@@ -29,7 +30,7 @@ from .problems import selfgravity
 
 THETAS = (0.25, 0.35, 0.5, 0.7)
 ALPHAS = (2.5e-4, 5e-4, 1e-3, 2e-3)
-METHODS = ("fmm", "tree")
+METHODS = ("fmm", "mutual", "tree")
 # lattice points per side of the Evrard spheres of --scaling: 1.0e4, 1.0e5, 1.0e6, 1.0e7 particles
 SCALING_RESOLUTIONS = (27, 58, 124, 268)
 
@@ -47,9 +48,15 @@ def plummer_points(n: int, seed: int = 7):
     return r[:, None] * d / np.sqrt((d**2).sum(axis=1))[:, None], np.full(n, 1.0 / n)
 
 
-def _errors(acc: np.ndarray, exact: np.ndarray) -> dict:
+def net_force(acc: np.ndarray, m: np.ndarray) -> float:
+    """|Σ m a| / Σ m |a|: the linear momentum a pass adds, relative to its scale."""
+    return float(np.linalg.norm((m[:, None] * acc).sum(axis=0)) / (m * np.linalg.norm(acc, axis=1)).sum())
+
+
+def _errors(acc: np.ndarray, exact: np.ndarray, m: np.ndarray) -> dict:
     e = np.sqrt(((acc - exact) ** 2).sum(axis=1) / (exact**2).sum(axis=1))
-    return {"median": float(np.median(e)), "p99": float(np.percentile(e, 99)), "max": float(e.max())}
+    return {"median": float(np.median(e)), "p99": float(np.percentile(e, 99)), "max": float(e.max()),
+            "net_force": net_force(acc, m)}
 
 
 def accuracy(n: int, threads: int) -> dict:
@@ -64,7 +71,7 @@ def accuracy(n: int, threads: int) -> dict:
         for theta in THETAS:
             acc, _, sec, terms = _engine.gravity_field(x, m, opening_angle=theta, method=method, **field)
             rows.append({"method": method, "criterion": f"geometric theta = {theta:g}", "seconds": sec,
-                         "terms": terms, **_errors(acc, exact)})
+                         "terms": terms, **_errors(acc, exact, m)})
     first, _, _, _ = _engine.gravity_field(x, m, opening_angle=d["gravity.opening_angle"],
                                            method=d["gravity.method"], **field)
     for method in METHODS:
@@ -73,7 +80,7 @@ def accuracy(n: int, threads: int) -> dict:
                                                        method=method, force_accuracy=alpha, previous=first,
                                                        **field)
             rows.append({"method": method, "criterion": f"relative alpha = {alpha:g}", "seconds": sec,
-                         "terms": terms, **_errors(acc, exact)})
+                         "terms": terms, **_errors(acc, exact, m)})
     cores = threads or _cores()
     for r in rows:
         r["particles_per_s_per_core"] = n / (r["seconds"] * cores)
@@ -177,14 +184,14 @@ def format_report(acc: dict, cost: dict) -> str:
     lines = [f"Plummer sphere, N = {acc['n']}, softening {acc['softening']}, {acc['threads'] or 'all'} threads; "
              f"direct summation {acc['direct_seconds']:.2f} s",
              "",
-             "| method | criterion | median error | 99th percentile | largest | s per pass | particles/s/core | "
-             "terms/s/core |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| method | criterion | median error | 99th percentile | largest | net force | s per pass | "
+             "particles/s/core | terms/s/core |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in acc["rows"]:
         mark = " (default)" if r["default"] else ""
         lines.append(f"| {r['method']} | {r['criterion']}{mark} | {r['median']:.2e} | {r['p99']:.2e} | "
-                     f"{r['max']:.2e} | {r['seconds']:.3f} | {r['particles_per_s_per_core']:.3g} | "
-                     f"{r['terms_per_s_per_core']:.3g} |")
+                     f"{r['max']:.2e} | {r['net_force']:.1e} | {r['seconds']:.3f} | "
+                     f"{r['particles_per_s_per_core']:.3g} | {r['terms_per_s_per_core']:.3g} |")
     others = ", ".join(f"{m} {t:.3f} s" for m, t in cost["gravity_pass_by_method"].items() if m != cost["method"])
     lines += ["", f"Evrard sphere, N = {cost['n']}, {cost['threads'] or 'all'} threads: one gravity pass "
               f"{cost['gravity_pass']:.3f} s by {cost['method']} ({others}; the first, geometric, "

@@ -34,6 +34,9 @@
 //! round-off; the accepted multipoles and expansions break the symmetry at
 //! the level of the force error (the expansions are one-sided: a sink takes
 //! a source's field, but the source does not take the sink's).
+//! `gravity.method: mutual` ([`mutual`]) decides every pair of nodes once for
+//! both, so that its forces come in pairs and momentum is conserved to
+//! round-off, at about three times the cost.
 //!
 //! **Potential energy.** Each particle's potential φ_i is its self-gravity
 //! potential plus the external one; the total is ½ Σ m_i φ_self,i + Σ m_i
@@ -45,6 +48,8 @@ use rayon::prelude::*;
 
 use crate::comm::Comm;
 use crate::geometry::{dot, sub, Vector};
+
+mod mutual;
 
 /// Particles per leaf of the tree: leaves of at most this many are summed
 /// directly when a group opens them.
@@ -84,9 +89,47 @@ pub struct GravitySettings {
     pub force_accuracy: f64,
     /// η of the step criterion Δt ≤ (2 η ε / |a|)^(1/2)
     pub eta: f64,
-    /// cell–cell expansions above the groups (`gravity.method: fmm`), or
-    /// the groups' walks alone (`tree`)
-    pub expansions: bool,
+    /// how the far field is summed (`gravity.method`)
+    pub method: Method,
+}
+
+/// How a walk sums the far field (`gravity.method`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Method {
+    /// every group walks the whole tree (Barnes & Hut 1986)
+    Tree,
+    /// one-sided cell–cell expansions above the groups ([`Tree::descend`])
+    #[default]
+    Fmm,
+    /// mutual cell–cell interactions, which pair every force with its
+    /// reaction (Dehnen 2002; [`mutual`]): on one rank with every particle
+    /// wanted, else as [`Method::Fmm`]
+    Mutual,
+}
+
+impl Method {
+    const ALL: [Method; 3] = [Method::Fmm, Method::Mutual, Method::Tree];
+    /// Their names in the parameter file, in the order of [`Self::ALL`].
+    pub const NAMES: [&'static str; 3] = ["fmm", "mutual", "tree"];
+
+    /// The name in the parameter file.
+    pub fn name(self) -> &'static str {
+        let k = Self::ALL.iter().position(|&m| m == self).unwrap_or(0);
+        Self::NAMES[k]
+    }
+
+    /// The method of a name in the parameter file.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::NAMES
+            .iter()
+            .position(|&n| n == name)
+            .map(|k| Self::ALL[k])
+    }
+
+    /// Whether it uses cell–cell expansions.
+    pub fn expands(self) -> bool {
+        self != Method::Tree
+    }
 }
 
 /// An external potential's form.
@@ -274,16 +317,16 @@ pub struct Tree<const D: usize> {
     out: Vec<(Vector<D>, f64)>,
     /// the other ranks' essential trees, from the last [`Self::share`]
     remote: Forest<D>,
-    /// whether the walk adds cell–cell expansions above the groups (3-D;
-    /// `gravity.method: fmm`, [`Self::descend`]), or walks every group from
-    /// the roots (`tree`)
-    pub expansions: bool,
+    /// how the walk sums the far field (3-D for the expansions; `gravity.method`)
+    pub method: Method,
     /// per node, from the last walk: the smallest previous |a| of its
     /// members, and whether one of them is wanted
     node_a_min: Vec<f64>,
     node_wanted: Vec<bool>,
     /// what the last walk summed ([`Self::interactions`])
     counts: [AtomicU64; 3],
+    /// the mutual walk's lists, kept between walks
+    mutual: mutual::MutualLists,
 }
 
 /// How many terms a walk summed, by kind (for `vesph bench --gravity`'s
@@ -539,7 +582,17 @@ impl<const D: usize> Tree<D> {
         }
         let support = SPLINE_SUPPORT_PER_SOFTENING * softening;
         let roots = self.roots();
-        if D == 3 && self.expansions && !self.nodes.is_empty() {
+        if D == 3
+            && self.method == Method::Mutual
+            && wanted.is_none()
+            && self.remote.nodes.is_empty()
+            && !self.nodes.is_empty()
+        {
+            self.walk_mutual(g, softening, opening, &mut results);
+            self.out = results;
+            return;
+        }
+        if D == 3 && self.method.expands() && !self.nodes.is_empty() {
             self.summarise_nodes(opening, wanted);
             let ctx = Descent {
                 g,
@@ -1085,7 +1138,7 @@ impl Local {
     /// g₀ = 1/r, g₁ = −1/r³, g₂ = 3/r⁵, g₃ = −15/r⁷:
     /// ψ₀ = −(M g₀ + ⅙ g₂ rᵀQr), ψ₁ = −(M g₁ r + ⅙ (g₃ rᵀQr r + 2 g₂ Q r)),
     /// ψ₂ = −M D₂, ψ₃ = −M D₃.
-    #[inline]
+    #[inline(always)]
     fn add_source(&mut self, r: [f64; 3], mass: f64, quad: &[f64; 6]) {
         let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
         let inv_r2 = 1.0 / r2;
@@ -1106,6 +1159,29 @@ impl Local {
         for (c, [k, l, m]) in SYM3_COMPONENTS.into_iter().enumerate() {
             let ring = r[k] * delta(l, m) + r[l] * delta(k, m) + r[m] * delta(k, l);
             self.psi3[c] -= mass * (g3 * r[k] * r[l] * r[m] + g2 * ring);
+        }
+    }
+
+    /// [`Self::add_source`] for a point mass (no quadrupole).
+    #[inline]
+    fn add_point(&mut self, r: [f64; 3], mass: f64) {
+        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        let inv_r2 = 1.0 / r2;
+        let g0 = inv_r2.sqrt();
+        let m1 = -mass * g0 * inv_r2;
+        let m2 = -3.0 * m1 * inv_r2;
+        let m3 = -5.0 * m2 * inv_r2;
+        self.psi0 -= mass * g0;
+        for k in 0..3 {
+            self.psi1[k] -= m1 * r[k];
+        }
+        let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
+        for (c, [k, l]) in SYM2_COMPONENTS.into_iter().enumerate() {
+            self.psi2[c] -= m2 * r[k] * r[l] + m1 * delta(k, l);
+        }
+        for (c, [k, l, m]) in SYM3_COMPONENTS.into_iter().enumerate() {
+            let ring = r[k] * delta(l, m) + r[l] * delta(k, m) + r[m] * delta(k, l);
+            self.psi3[c] -= m3 * r[k] * r[l] * r[m] + m2 * ring;
         }
     }
 
@@ -2376,9 +2452,8 @@ pub struct MeasuredField<const D: usize> {
 
 /// The field of `positions` with `masses` by the tree at opening angle
 /// `theta` (0: by [`direct_sum`]), or with `relative` = (α, previous
-/// accelerations) by the relative criterion, with or without the cell–cell
-/// `expansions` ([`Tree::expansions`]); on `threads` threads (0: all
-/// cores).
+/// accelerations) by the relative criterion, summed by `method`
+/// ([`Tree::method`]); on `threads` threads (0: all cores).
 #[allow(clippy::too_many_arguments)]
 pub fn field<const D: usize>(
     positions: &[Vector<D>],
@@ -2387,7 +2462,7 @@ pub fn field<const D: usize>(
     softening: f64,
     theta: f64,
     relative: Option<(f64, &[Vector<D>])>,
-    expansions: bool,
+    method: Method,
     threads: usize,
 ) -> crate::Result<MeasuredField<D>> {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -2406,7 +2481,7 @@ pub fn field<const D: usize>(
         } else {
             let mut out = vec![([0.0; D], 0.0); positions.len()];
             let mut tree = Tree {
-                expansions,
+                method,
                 ..Tree::default()
             };
             tree.build(positions, masses);
@@ -2493,14 +2568,14 @@ mod tests {
     fn force_errors(
         n: usize,
         criterion: Criterion,
-        expansions: bool,
+        method: Method,
     ) -> (Vec<f64>, Vec<(Vector<3>, f64)>, Vec<(Vector<3>, f64)>) {
         let (pos, mass) = plummer(n, 7);
         let eps = 0.01;
         let exact = direct_sum(&pos, &mass, 1.0, eps);
         let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
         let mut tree = Tree {
-            expansions,
+            method,
             ..Tree::default()
         };
         tree.build(&pos, &mass);
@@ -2640,17 +2715,18 @@ mod tests {
         // pass, and the relative one after it (here against the exact field),
         // with and without the cell-cell expansions
         let defaults = crate::sim::Config::default().gravity;
-        assert!(
-            defaults.expansions,
+        assert_eq!(
+            defaults.method,
+            Method::Fmm,
             "the default is the fast multipole method"
         );
-        for expansions in [false, true] {
-            the_walk_matches_direct_summation(defaults, expansions);
+        for method in [Method::Tree, Method::Fmm] {
+            the_walk_matches_direct_summation(defaults, method);
         }
     }
 
-    fn the_walk_matches_direct_summation(defaults: GravitySettings, expansions: bool) {
-        let force_errors = |n, criterion| force_errors(n, criterion, expansions);
+    fn the_walk_matches_direct_summation(defaults: GravitySettings, method: Method) {
+        let force_errors = |n, criterion| force_errors(n, criterion, method);
         let mut p99s = vec![];
         for (name, criterion) in [
             ("geometric", Criterion::Geometric(defaults.opening_angle)),
@@ -2661,13 +2737,13 @@ mod tests {
         ] {
             let (err, got, exact) = force_errors(4000, criterion);
             let p99 = percentile(err, 0.99);
-            assert!(p99 < 1e-3, "{name}, {expansions}: 99th percentile {p99:e}");
+            assert!(p99 < 1e-3, "{name}, {method:?}: 99th percentile {p99:e}");
             let perr = (0..got.len())
                 .map(|i| ((got[i].1 - exact[i].1) / exact[i].1).abs())
                 .fold(0.0, f64::max);
             assert!(
                 perr < 1e-3,
-                "{name}, {expansions}: largest potential error {perr:e}"
+                "{name}, {method:?}: largest potential error {perr:e}"
             );
             p99s.push(p99);
         }
@@ -2688,12 +2764,12 @@ mod tests {
 
     #[test]
     fn the_walk_gives_the_same_bits_on_any_thread_count_and_for_any_subset() {
-        for expansions in [false, true] {
-            the_walk_gives_the_same_bits(expansions);
+        for method in [Method::Tree, Method::Fmm, Method::Mutual] {
+            the_walk_gives_the_same_bits(method);
         }
     }
 
-    fn the_walk_gives_the_same_bits(expansions: bool) {
+    fn the_walk_gives_the_same_bits(method: Method) {
         let (pos, mass) = plummer(3000, 11);
         let previous: Vec<Vector<3>> = direct_sum(&pos, &mass, 2.0, 0.02)
             .iter()
@@ -2707,7 +2783,7 @@ mod tests {
             let mut out = vec![([0.0; 3], 0.0); pos.len()];
             let counts = pool.install(|| {
                 let mut tree = Tree {
-                    expansions,
+                    method,
                     ..Tree::default()
                 };
                 tree.build(&pos, &mass);
@@ -2733,19 +2809,23 @@ mod tests {
             // in all than half the n² pairs of direct summation (at n = 3000
             // and θ = 0.6 the walk does about 0.3 n²)
             let n = pos.len() as u64;
-            assert_eq!(counts.node_node > 0, expansions);
+            assert_eq!(counts.node_node > 0, method.expands());
             let total = counts.particle_particle + counts.particle_node + counts.node_node;
             assert!(
                 counts.particle_particle > n && total < n * n / 2,
                 "{counts:?}"
             );
+            if method == Method::Mutual {
+                // a subset is walked one-sided (Method::Fmm): other sums, other bits
+                continue;
+            }
             let wanted: Vec<bool> = (0..pos.len()).map(|i| i % 7 == 3).collect();
             let (some, _) = run(2, Some(&wanted), relative);
             for i in 0..pos.len() {
                 if wanted[i] {
                     // (with the relative criterion, a node's smallest |a|
                     // is over all its members, wanted or not)
-                    assert_eq!(some[i], one[i], "{expansions} {relative}");
+                    assert_eq!(some[i], one[i], "{method:?} {relative}");
                 } else {
                     assert_eq!(some[i], ([0.0; 3], 0.0));
                 }
@@ -2764,7 +2844,7 @@ mod tests {
         ranks: usize,
         criterion: Criterion,
         previous: &[Vector<3>],
-        expansions: bool,
+        method: Method,
     ) -> (Vec<(Vector<3>, f64)>, Vec<(usize, usize)>) {
         let eps = 0.01;
         let support = SPLINE_SUPPORT_PER_SOFTENING * eps;
@@ -2816,7 +2896,7 @@ mod tests {
                 .collect();
             let sizes: Vec<usize> = sent.iter().map(Vec::len).collect();
             let mut tree = Tree {
-                expansions,
+                method,
                 ..Tree::default()
             };
             let p: Vec<_> = m.iter().map(|&i| pos[i]).collect();
@@ -2860,6 +2940,26 @@ mod tests {
         let exact = direct_sum(&pos, &mass, 1.0, 0.01);
         let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
         let defaults = crate::sim::Config::default().gravity;
+        let geometric = Criterion::Geometric(defaults.opening_angle);
+        let relative = Criterion::Relative(defaults.force_accuracy, defaults.opening_angle);
+        // (with received trees, Method::Mutual walks one-sided, as Method::Fmm)
+        for method in [Method::Tree, Method::Fmm, Method::Mutual] {
+            for criterion in [geometric, relative] {
+                essential_trees_meet_the_tree_accuracy(
+                    &pos, &mass, &previous, &exact, criterion, method,
+                );
+            }
+        }
+    }
+
+    fn essential_trees_meet_the_tree_accuracy(
+        pos: &[Vector<3>],
+        mass: &[f64],
+        previous: &[Vector<3>],
+        exact: &[(Vector<3>, f64)],
+        criterion: Criterion,
+        method: Method,
+    ) {
         let error = |got: &[(Vector<3>, f64)]| {
             let err: Vec<f64> = (0..got.len())
                 .map(|i| {
@@ -2869,21 +2969,9 @@ mod tests {
                 .collect();
             percentile(err, 0.99)
         };
-        for (criterion, expansions) in [
-            (Criterion::Geometric(defaults.opening_angle), false),
-            (
-                Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
-                false,
-            ),
-            (Criterion::Geometric(defaults.opening_angle), true),
-            (
-                Criterion::Relative(defaults.force_accuracy, defaults.opening_angle),
-                true,
-            ),
-        ] {
-            let by_ranks = |ranks| {
-                field_by_essential_trees(&pos, &mass, ranks, criterion, &previous, expansions)
-            };
+        {
+            let by_ranks =
+                |ranks| field_by_essential_trees(pos, mass, ranks, criterion, previous, method);
             let (one, _) = by_ranks(2);
             let serial = error(&one);
             for ranks in [3, 5] {
@@ -2892,7 +2980,7 @@ mod tests {
                 // the issue's force accuracy (the trees differ, and so do their errors)
                 assert!(
                     p99 < 1e-3,
-                    "{ranks} ranks, {expansions}: {p99:e} (one tree {serial:e})"
+                    "{ranks} ranks, {method:?}: {p99:e} (one tree {serial:e})"
                 );
                 // only what is needed crosses (at 4000 particles, 40-80% of the others')
                 for (r, &(got, others)) in received.iter().enumerate().take(ranks - 1) {
@@ -2926,6 +3014,84 @@ mod tests {
         });
         let net = dot(&pt, &pt).sqrt() / scale;
         assert!(net > 1e-12 && net < 1e-3, "net force / Σ m|a| = {net:e}");
+    }
+
+    /// |Σ m a| / Σ m |a| over the particles.
+    fn net_force(mass: &[f64], field: &[(Vector<3>, f64)]) -> f64 {
+        let (mut p, mut scale) = ([0.0; 3], 0.0);
+        for (m, (a, _)) in mass.iter().zip(field) {
+            for k in 0..3 {
+                p[k] += m * a[k];
+            }
+            scale += m * dot(a, a).sqrt();
+        }
+        dot(&p, &p).sqrt() / scale
+    }
+
+    #[test]
+    fn the_mutual_walk_pairs_its_forces_and_matches_direct_summation() {
+        // issue 17 item 2: linear momentum to round-off with the fast multipole method. Every pair
+        // of nodes is decided once for both, and the series' terms of total order <= 3 pair their
+        // forces exactly (docs/gravity.md), so what is left is the rounding of the single-precision
+        // particle pairs (about 1e-10 of Σ m|a| here; the one-sided walk's net force is its force
+        // error's, 1e-6 to 1e-5)
+        let (pos, mass) = plummer(4000, 7);
+        let exact = direct_sum(&pos, &mass, 1.0, 0.01);
+        let previous: Vec<Vector<3>> = exact.iter().map(|e| e.0).collect();
+        let defaults = crate::sim::Config::default().gravity;
+        let field = |method, opening| {
+            let mut tree = Tree {
+                method,
+                ..Tree::default()
+            };
+            tree.build(&pos, &mass);
+            tree.walk(1.0, 0.01, opening, None);
+            let mut out = vec![([0.0; 3], 0.0); pos.len()];
+            tree.for_each_result(None, |i, a, p| out[i] = (*a, p));
+            (out, tree.interactions())
+        };
+        let relative = |alpha| Opening::Relative {
+            alpha,
+            previous: &previous,
+            theta: defaults.opening_angle,
+        };
+        for opening in [
+            Opening::Geometric(defaults.opening_angle),
+            relative(defaults.force_accuracy),
+        ] {
+            let (mutual, counts) = field(Method::Mutual, opening);
+            let (one_sided, _) = field(Method::Fmm, opening);
+            let (net, net_one_sided) = (net_force(&mass, &mutual), net_force(&mass, &one_sided));
+            assert!(net < 1e-8, "mutual: net force / Σ m|a| = {net:e}");
+            assert!(net_one_sided > 1e-8, "one-sided: {net_one_sided:e}");
+            assert!(counts.node_node > 0 && counts.particle_particle < 4000 * 4000 / 2);
+        }
+        // the force error against direct summation: the geometric test at its default, and the
+        // relative one at a quarter of the default α (at the default α its 99th percentile is
+        // 1.6e-3 on 10^5 Plummer particles: docs/gravity.md)
+        for opening in [
+            Opening::Geometric(defaults.opening_angle),
+            relative(0.25 * defaults.force_accuracy),
+        ] {
+            let (got, _) = field(Method::Mutual, opening);
+            let err: Vec<f64> = (0..got.len())
+                .map(|i| {
+                    let d = sub(&got[i].0, &exact[i].0);
+                    (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
+                })
+                .collect();
+            let p99 = percentile(err, 0.99);
+            assert!(p99 < 1e-3, "{opening:?}: 99th percentile {p99:e}");
+        }
+        // and it converges to the direct sum as θ → 0
+        let (tight, _) = field(Method::Mutual, Opening::Geometric(0.05));
+        let worst = (0..tight.len())
+            .map(|i| {
+                let d = sub(&tight[i].0, &exact[i].0);
+                (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-4, "θ = 0.05: largest error {worst:e}");
     }
 
     #[test]

@@ -148,7 +148,7 @@ impl Default for Config {
                 opening_angle: f64::NAN,
                 force_accuracy: f64::NAN,
                 eta: f64::NAN,
-                expansions: false,
+                method: crate::gravity::Method::Fmm,
             },
             external: ExternalPotential {
                 kind: ExternalKind::None,
@@ -761,7 +761,7 @@ impl<const D: usize> Simulation<D> {
             (!self.all_active).then_some(&self.is_active[..]),
         );
         let (g, softening) = (gravity.g, gravity.softening);
-        tree.expansions = gravity.expansions;
+        tree.method = gravity.method;
         self.pool
             .install(|| tree.build(&p.position[..n], &p.mass[..n]));
         // MPI is called from this thread only (the tree's own work runs on the pool)

@@ -622,7 +622,7 @@ fn kernel_values<'py>(
 /// tree at `opening_angle` (0: by direct summation over every pair), on
 /// `threads` threads (0: all cores); with `force_accuracy` > 0 and
 /// `previous` accelerations (N, 3), by the relative criterion against them;
-/// with `method` "fmm" (cell-cell expansions) or "tree" (`gravity.method`):
+/// with `method` "fmm" (cell-cell expansions), "mutual" or "tree" (`gravity.method`):
 /// (accelerations (N, 3), potentials (N,), seconds, the terms summed:
 /// {"particle_particle", "particle_node", "node_node"}). For measuring the
 /// tree's accuracy and cost (`vesph bench --gravity`).
@@ -646,14 +646,10 @@ fn gravity_field<'py>(
     f64,
     Bound<'py, PyDict>,
 )> {
-    let expansions = match method {
-        "fmm" => true,
-        "tree" => false,
-        _ => {
-            return Err(PyValueError::new_err(format!(
-                "gravity_field: method must be fmm or tree, got {method:?}"
-            )))
-        }
+    let Some(method) = vesph_core::gravity::Method::from_name(method) else {
+        return Err(PyValueError::new_err(format!(
+            "gravity_field: method must be fmm, mutual or tree, got {method:?}"
+        )));
     };
     let x = vectors::<3>("positions", &positions)?;
     let previous = match &previous {
@@ -692,7 +688,7 @@ fn gravity_field<'py>(
                 softening,
                 opening_angle,
                 relative,
-                expansions,
+                method,
                 threads,
             )
         })

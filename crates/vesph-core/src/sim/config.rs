@@ -56,7 +56,7 @@ impl Settings for Config {
         Key::new("gravity.softening", Default::Float(0.0), Rule::above(0.0, true), "the Plummer-equivalent softening length epsilon of the spline-kernel softening (support 2.8 epsilon), the same for every particle; must be > 0 with self-gravity or an external potential"),
         Key::new("gravity.opening_angle", Default::Float(0.25), Rule::within(0.0, 1.0), "theta of the tree's geometric opening criterion (a node of radius b_max is used whole from distance b_max / theta): alone when gravity.force_accuracy is 0, else for the first force pass (no previous acceleration yet); 0.25 gives a 99th-percentile force error below 1e-3 (docs/gravity.md)"),
         Key::new("gravity.force_accuracy", Default::Float(5e-4), Rule::above(0.0, true), "alpha of the relative opening criterion (GADGET-2's): a node of mass M and radius b_max is used whole from distance d when G M b_max^3 / d^5 <= alpha |a|, |a| the particle's last acceleration (and d > b_max / 0.7); 0 = the geometric criterion alone"),
-        Key::new("gravity.method", Default::Text("fmm"), Rule::OneOf(&["fmm", "tree"]), "how the far field is summed: fmm = cell-cell expansions (a one-sided fast multipole method, Dehnen 2002, to third order) from the root down to the groups of at most 32 particles, which then walk what is left as the tree does; tree = every group walks the whole tree (Barnes-Hut). Both use gravity.opening_angle and gravity.force_accuracy, with the sink's radius added to the source's for a cell-cell expansion (docs/gravity.md)"),
+        Key::new("gravity.method", Default::Text("fmm"), Rule::OneOf(&crate::gravity::Method::NAMES), "how the far field is summed: fmm = cell-cell expansions (a one-sided fast multipole method, Dehnen 2002, to third order) from the root down to the groups of at most 32 particles, which then walk what is left as the tree does; mutual = Dehnen's symmetric method, every interaction between two nodes decided once and applied to both, so that linear momentum is conserved to round-off, at 2-3 times fmm's cost and with larger errors at the same criterion (on one rank with global steps; else as fmm); tree = every group walks the whole tree (Barnes-Hut). All use gravity.opening_angle and gravity.force_accuracy, with the sink's radius added to the source's for a cell-cell expansion (docs/gravity.md)"),
         Key::new("gravity.eta", Default::Float(0.025), Rule::above(0.0, false), "the gravitational step criterion dt <= (2 eta epsilon / |a|)^(1/2), as in GADGET-2 and SWIFT"),
         Key::new("external.potential", Default::Text("none"), Rule::OneOf(crate::gravity::ExternalKind::NAMES), "a fixed external potential: none, point-mass (phi = -G M / r) or plummer (phi = -G M / (r^2 + a^2)^(1/2))"),
         Key::new("external.mass", Default::Float(1.0), Rule::above(0.0, false), "the external potential's mass M"),
@@ -110,11 +110,7 @@ impl Settings for Config {
             "gravity.opening_angle" => Value::Float(self.gravity.opening_angle),
             "gravity.force_accuracy" => Value::Float(self.gravity.force_accuracy),
             "gravity.eta" => Value::Float(self.gravity.eta),
-            "gravity.method" => text(if self.gravity.expansions {
-                "fmm"
-            } else {
-                "tree"
-            }),
+            "gravity.method" => text(self.gravity.method.name()),
             "external.potential" => text(self.external.kind.name()),
             "external.mass" => Value::Float(self.external.mass),
             "external.scale" => Value::Float(self.external.scale),
@@ -182,7 +178,10 @@ impl Settings for Config {
             "gravity.opening_angle" => self.gravity.opening_angle = v.as_f64(),
             "gravity.force_accuracy" => self.gravity.force_accuracy = v.as_f64(),
             "gravity.eta" => self.gravity.eta = v.as_f64(),
-            "gravity.method" => self.gravity.expansions = v.as_text() == "fmm",
+            "gravity.method" => {
+                self.gravity.method = crate::gravity::Method::from_name(v.as_text())
+                    .expect("gravity.method is checked against its names")
+            }
             "external.potential" => {
                 self.external.kind =
                     ExternalKind::from_name(v.as_text()).expect("checked against the table")
