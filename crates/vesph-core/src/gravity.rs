@@ -2590,13 +2590,18 @@ mod tests {
         tree.walk(1.0, eps, opening, None);
         let mut got = vec![([0.0; 3], 0.0); n];
         tree.for_each_result(None, |i, a, p| got[i] = (*a, p));
-        let err = (0..n)
-            .map(|i| {
-                let d = sub(&got[i].0, &exact[i].0);
-                (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
+        (relative_errors(&got, &exact), got, exact)
+    }
+
+    /// |a - a_exact| / |a_exact| at each particle.
+    fn relative_errors(got: &[(Vector<3>, f64)], exact: &[(Vector<3>, f64)]) -> Vec<f64> {
+        got.iter()
+            .zip(exact)
+            .map(|(g, e)| {
+                let d = sub(&g.0, &e.0);
+                (dot(&d, &d) / dot(&e.0, &e.0)).sqrt()
             })
-            .collect();
-        (err, got, exact)
+            .collect()
     }
 
     /// The monopole and quadrupole field per unit G (φ, a) at `r` from the source.
@@ -2960,15 +2965,7 @@ mod tests {
         criterion: Criterion,
         method: Method,
     ) {
-        let error = |got: &[(Vector<3>, f64)]| {
-            let err: Vec<f64> = (0..got.len())
-                .map(|i| {
-                    let d = sub(&got[i].0, &exact[i].0);
-                    (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
-                })
-                .collect();
-            percentile(err, 0.99)
-        };
+        let error = |got: &[(Vector<3>, f64)]| percentile(relative_errors(got, exact), 0.99);
         {
             let by_ranks =
                 |ranks| field_by_essential_trees(pos, mass, ranks, criterion, previous, method);
@@ -3074,22 +3071,13 @@ mod tests {
             relative(0.25 * defaults.force_accuracy),
         ] {
             let (got, _) = field(Method::Mutual, opening);
-            let err: Vec<f64> = (0..got.len())
-                .map(|i| {
-                    let d = sub(&got[i].0, &exact[i].0);
-                    (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
-                })
-                .collect();
-            let p99 = percentile(err, 0.99);
+            let p99 = percentile(relative_errors(&got, &exact), 0.99);
             assert!(p99 < 1e-3, "{opening:?}: 99th percentile {p99:e}");
         }
         // and it converges to the direct sum as θ → 0
         let (tight, _) = field(Method::Mutual, Opening::Geometric(0.05));
-        let worst = (0..tight.len())
-            .map(|i| {
-                let d = sub(&tight[i].0, &exact[i].0);
-                (dot(&d, &d) / dot(&exact[i].0, &exact[i].0)).sqrt()
-            })
+        let worst = relative_errors(&tight, &exact)
+            .into_iter()
             .fold(0.0, f64::max);
         assert!(worst < 1e-4, "θ = 0.05: largest error {worst:e}");
     }
