@@ -89,7 +89,7 @@ def test_the_evrard_collapse_conserves_energy_and_both_momenta(scheme, individua
 
 def test_the_mutual_walk_conserves_linear_momentum_to_round_off_on_the_evrard_collapse():
     # issue 17 item 2 with gravity.method: mutual (Dehnen's symmetric method): the hydro pairs and the
-    # gravity interactions both come in pairs, so the momentum left is rounding: 1.1e-10 of
+    # gravity interactions both come in pairs, so the momentum left is rounding: 3.1e-10 of
     # sum m |v| at t = 0.5 (the one-sided fmm: 8.3e-6, its force error's)
     sim = Simulation.from_problem("evrard", resolution=12, **{"scheme.name": "disph", "time.end": 0.5,
                                                               "run.threads": 1, "gravity.method": "mutual"})

@@ -27,11 +27,19 @@ use super::{quad3, to3, Acceptance, Interactions, Local, Node, Tree, Vector, REL
 use super::{Opening, SPLINE_SUPPORT_PER_SOFTENING};
 use crate::geometry::{dot, sub};
 
+/// The share of the relative criterion's α that the cell test allows a pair
+/// of series (chosen by measurement, on a Plummer sphere of 10^5 particles at
+/// the default α): the mutual series truncate the extents of both nodes, and
+/// at the whole α their 99th-percentile error was 1.59e-3, against 9.3e-4 for
+/// the one-sided walk; at α/3 it is 9.0e-4, within issue 17 item 1's 1e-3.
+const SERIES_SHARE_OF_ALPHA: f64 = 1.0 / 3.0;
+
 /// The test a pair of nodes must pass to interact through their multipoles:
 /// with r the distance between their centres of mass and s = b_A + b_B,
 /// r > s / θ and r > s + H_ε (no pair within the softening); for the relative
-/// criterion also G max(M_A, M_B) s³ ≤ α min(|a_A|, |a_B|) d⁵ with
-/// d = r − max(b_A, b_B), the one-sided test taken from the stricter side.
+/// criterion also G max(M_A, M_B) s³ ≤ (α/3) min(|a_A|, |a_B|) d⁵ with
+/// d = r − max(b_A, b_B), the one-sided test taken from the stricter side
+/// ([`SERIES_SHARE_OF_ALPHA`]).
 /// Every bound is symmetric in A and B.
 struct MutualTest<'a, const D: usize> {
     opening: Opening<'a, D>,
@@ -56,7 +64,7 @@ impl<'a, const D: usize> MutualTest<'a, D> {
             g,
             inv_theta2_geometric: 1.0 / (theta * theta),
             inv_theta2_relative: 1.0 / (RELATIVE_THETA_MAX * RELATIVE_THETA_MAX),
-            alpha_per_g: alpha / g,
+            alpha_per_g: SERIES_SHARE_OF_ALPHA * alpha / g,
             support,
         }
     }
