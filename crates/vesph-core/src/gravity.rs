@@ -886,6 +886,32 @@ struct Descent<'a, const D: usize> {
 }
 
 impl<const D: usize> Tree<D> {
+    /// The children of inner node `a`, in order.
+    fn children(&self, a: usize) -> impl Iterator<Item = usize> + '_ {
+        let end = self.nodes[a].next as usize;
+        let mut c = a + 1;
+        std::iter::from_fn(move || {
+            (c < end).then(|| {
+                let here = c;
+                c = self.nodes[c].next as usize;
+                here
+            })
+        })
+    }
+
+    /// The children of inner node `a`, each with its share of `out`, which
+    /// holds one entry per slot of `a`'s members (the children tile them in order).
+    fn children_with_slots<'o, T>(&self, a: usize, out: &'o mut [T]) -> Vec<(usize, &'o mut [T])> {
+        let mut children = Vec::with_capacity(1 << D);
+        let mut rest = out;
+        for c in self.children(a) {
+            let (mine, tail) = rest.split_at_mut(self.nodes[c].count as usize);
+            children.push((c, mine));
+            rest = tail;
+        }
+        children
+    }
+
     /// Per node, the smallest previous |a| of its members (the relative
     /// criterion's, as [`Self::interaction_list`] takes it for a group) and
     /// whether a member is wanted: children before parents, so each is
@@ -905,11 +931,10 @@ impl<const D: usize> Tree<D> {
                 let any = wanted.is_none_or(|w| members.iter().any(|&m| w[m as usize]));
                 (a_min, any)
             } else {
-                let (mut a_min, mut any, mut c) = (f64::INFINITY, false, i + 1);
-                while c < node.next as usize {
+                let (mut a_min, mut any) = (f64::INFINITY, false);
+                for c in self.children(i) {
                     a_min = a_min.min(self.node_a_min[c]);
                     any |= self.node_wanted[c];
-                    c = self.nodes[c].next as usize;
                 }
                 (a_min, any)
             };
@@ -983,11 +1008,7 @@ impl<const D: usize> Tree<D> {
             } else if !(remote || other.leaf || other.b_max <= node.b_max) {
                 // (an essential tree's nodes are never opened here: the
                 // groups walk them as the other ranks sent them for)
-                let mut c = b + 1;
-                while c < other.next as usize {
-                    pending.push(Source::local(c));
-                    c = self.nodes[c].next as usize;
-                }
+                pending.extend(self.children(b).map(Source::local));
             } else if node.count as usize <= SHARED_LIST_SIZE
                 && test.accepts(other, &shape.lo, &shape.hi)
             {
@@ -1002,16 +1023,7 @@ impl<const D: usize> Tree<D> {
         if !shared.columns[D].is_empty() {
             below.push(&shared);
         }
-        let mut children = Vec::with_capacity(1 << D);
-        let mut rest = out;
-        let mut c = a + 1;
-        while c < node.next as usize {
-            let child = &self.nodes[c];
-            let (mine, tail) = rest.split_at_mut(child.count as usize);
-            children.push((c, mine));
-            rest = tail;
-            c = child.next as usize;
-        }
+        let children = self.children_with_slots(a, out);
         children.into_par_iter().for_each(|(c, out)| {
             let to = to3(&self.nodes[c].com);
             let shifted = local.shifted(std::array::from_fn(|k| to[k] - centre[k]));
@@ -1140,18 +1152,30 @@ impl Local {
     /// ψ₂ = −M D₂, ψ₃ = −M D₃.
     #[inline(always)]
     fn add_source(&mut self, r: [f64; 3], mass: f64, quad: &[f64; 6]) {
-        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-        let inv_r2 = 1.0 / r2;
-        let g0 = inv_r2.sqrt();
-        let g1 = -g0 * inv_r2;
-        let g2 = -3.0 * g1 * inv_r2;
-        let g3 = -5.0 * g2 * inv_r2;
+        let [g0, g1, g2, g3] = radial_derivatives(r);
         let qr: [f64; 3] = std::array::from_fn(|a| (0..3).map(|b| quad[SYM2[a][b]] * r[b]).sum());
         let rqr = r[0] * qr[0] + r[1] * qr[1] + r[2] * qr[2];
         self.psi0 -= mass * g0 + g2 * rqr / 6.0;
         for k in 0..3 {
             self.psi1[k] -= mass * g1 * r[k] + (g3 * rqr * r[k] + 2.0 * g2 * qr[k]) / 6.0;
         }
+        self.add_mass_derivatives(r, mass, [g1, g2, g3]);
+    }
+
+    /// [`Self::add_source`] for a point mass (no quadrupole).
+    #[inline]
+    fn add_point(&mut self, r: [f64; 3], mass: f64) {
+        let [g0, g1, g2, g3] = radial_derivatives(r);
+        self.psi0 -= mass * g0;
+        for k in 0..3 {
+            self.psi1[k] -= mass * g1 * r[k];
+        }
+        self.add_mass_derivatives(r, mass, [g1, g2, g3]);
+    }
+
+    /// The terms of a source's mass in the second and third orders: ψ₂ −= M D₂, ψ₃ −= M D₃.
+    #[inline(always)]
+    fn add_mass_derivatives(&mut self, r: [f64; 3], mass: f64, [g1, g2, g3]: [f64; 3]) {
         let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
         for (c, [k, l]) in SYM2_COMPONENTS.into_iter().enumerate() {
             self.psi2[c] -= mass * (g2 * r[k] * r[l] + g1 * delta(k, l));
@@ -1159,29 +1183,6 @@ impl Local {
         for (c, [k, l, m]) in SYM3_COMPONENTS.into_iter().enumerate() {
             let ring = r[k] * delta(l, m) + r[l] * delta(k, m) + r[m] * delta(k, l);
             self.psi3[c] -= mass * (g3 * r[k] * r[l] * r[m] + g2 * ring);
-        }
-    }
-
-    /// [`Self::add_source`] for a point mass (no quadrupole).
-    #[inline]
-    fn add_point(&mut self, r: [f64; 3], mass: f64) {
-        let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-        let inv_r2 = 1.0 / r2;
-        let g0 = inv_r2.sqrt();
-        let m1 = -mass * g0 * inv_r2;
-        let m2 = -3.0 * m1 * inv_r2;
-        let m3 = -5.0 * m2 * inv_r2;
-        self.psi0 -= mass * g0;
-        for k in 0..3 {
-            self.psi1[k] -= m1 * r[k];
-        }
-        let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
-        for (c, [k, l]) in SYM2_COMPONENTS.into_iter().enumerate() {
-            self.psi2[c] -= m2 * r[k] * r[l] + m1 * delta(k, l);
-        }
-        for (c, [k, l, m]) in SYM3_COMPONENTS.into_iter().enumerate() {
-            let ring = r[k] * delta(l, m) + r[l] * delta(k, m) + r[m] * delta(k, l);
-            self.psi3[c] -= m3 * r[k] * r[l] * r[m] + m2 * ring;
         }
     }
 
@@ -1220,6 +1221,18 @@ impl Local {
             psi3: self.psi3,
         }
     }
+}
+
+/// g₀ = 1/r, g₁ = −1/r³, g₂ = 3/r⁵, g₃ = −15/r⁷ at `r` ([`Local::add_source`]).
+#[inline(always)]
+fn radial_derivatives(r: [f64; 3]) -> [f64; 4] {
+    let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+    let inv_r2 = 1.0 / r2;
+    let g0 = inv_r2.sqrt();
+    let g1 = -g0 * inv_r2;
+    let g2 = -3.0 * g1 * inv_r2;
+    let g3 = -5.0 * g2 * inv_r2;
+    [g0, g1, g2, g3]
 }
 
 /// Accepted nodes summed at once: the single-precision lanes of one AVX

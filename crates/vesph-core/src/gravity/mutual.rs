@@ -1,19 +1,22 @@
 //! Mutual cell–cell interactions: the symmetric fast multipole method of
-//! Dehnen (2000, 2002), `gravity.method: fmm` on one rank with every
+//! Dehnen (2000, 2002), `gravity.method: mutual` on one rank with every
 //! particle wanted (docs/gravity.md, "Mutual interactions").
 //!
 //! A dual walk of the tree against itself, from (root, root), decides each
 //! pair of nodes once: a pair that the test accepts ([`MutualTest`]) is a
 //! cell–cell interaction, whose multipoles enter *both* nodes' Taylor series
 //! ([`Local::add_source`], once from each side); a pair of leaves that it
-//! does not accept is summed particle by particle, again on both sides;
-//! anything else is split, the larger node first. The decision for (A, B) is
+//! does not accept is summed particle by particle, again on both sides; a
+//! leaf and an inner node that the group test accepts for the leaf's box
+//! give the node's multipole to the leaf's members and the members, as
+//! point masses, to the node's series ([`Local::add_point`]); anything else
+//! is split, the larger node first. The decision for (A, B) is
 //! the decision for (B, A), so every force has its reaction: the series keep
 //! every term of total order 3 or less in δ and in the nodes' extents, and to
 //! that order the force A's particles feel from B is exactly minus the force
 //! B's particles feel from A (docs/gravity.md shows the algebra). Linear
 //! momentum is then conserved to round-off: that of the single-precision
-//! particle pairs, about 1e-7 of Σ m |a|.
+//! particle pairs, about 1e-10 of Σ m |a| on a Plummer sphere.
 //!
 //! The walk runs once, on one thread, and lists each node's partners in its
 //! order. The sums then run in parallel, each node's series from its
@@ -42,6 +45,7 @@ const SERIES_SHARE_OF_ALPHA: f64 = 1.0 / 3.0;
 /// ([`SERIES_SHARE_OF_ALPHA`]).
 /// Every bound is symmetric in A and B.
 struct MutualTest<'a, const D: usize> {
+    /// the criterion, G and H_ε, for the group test ([`Self::leaf_takes`])
     opening: Opening<'a, D>,
     g: f64,
     /// 1/θ² where a node has no previous acceleration, and 1/θ_max² for the relative test
@@ -89,12 +93,25 @@ impl<'a, const D: usize> MutualTest<'a, D> {
             && d > 0.0
             && a.mass.max(b.mass) * s * s * s <= self.alpha_per_g * a_min * d.powi(5)
     }
+
+    /// The one-sided group test of node `b` for every member of leaf `a`
+    /// (their box), with the smaller of the two nodes' previous |a|: the same
+    /// verdict from either side.
+    fn leaf_takes(&self, tree: &Tree<D>, a: usize, b: usize) -> bool {
+        let a_min = tree.node_a_min[a].min(tree.node_a_min[b]);
+        let shape = &tree.shapes[a];
+        Acceptance::new(self.opening, self.g, self.support, a_min).accepts(
+            &tree.nodes[b],
+            &shape.lo,
+            &shape.hi,
+        )
+    }
 }
 
 /// Each node's partners, as compressed rows: node i's are
 /// `partners[first[i]..first[i + 1]]`.
 #[derive(Default)]
-pub(super) struct Rows {
+struct Rows {
     first: Vec<u32>,
     partners: Vec<u32>,
 }
@@ -142,47 +159,16 @@ pub(super) struct MutualLists {
     leaf_cells: Vec<[u32; 2]>,
     /// per leaf, the nodes whose multipoles its members take; per node, the
     /// leaves whose members enter its series
-    pub(super) leaf_cell_rows: Rows,
+    leaf_cell_rows: Rows,
     /// per node, the nodes it interacts with through the series
-    pub(super) cell_rows: Rows,
+    cell_rows: Rows,
     /// per leaf, the leaves whose members it sums one by one (itself included)
-    pub(super) leaf_rows: Rows,
-}
-
-/// The one-sided test of a node `b` for every member of leaf `a` (their box),
-/// with the smaller of the two nodes' previous |a|: the same verdict from
-/// either side.
-fn leaf_takes_node<const D: usize>(
-    tree: &Tree<D>,
-    a: usize,
-    b: usize,
-    opening: Opening<'_, D>,
-    g: f64,
-    support: f64,
-) -> bool {
-    let a_min = tree.node_a_min[a].min(tree.node_a_min[b]);
-    let shape = &tree.shapes[a];
-    Acceptance::new(opening, g, support, a_min).accepts(&tree.nodes[b], &shape.lo, &shape.hi)
+    leaf_rows: Rows,
 }
 
 impl<const D: usize> Tree<D> {
-    /// The children of inner node `a`, in order.
-    fn children(&self, a: usize) -> impl Iterator<Item = usize> + '_ {
-        let end = self.nodes[a].next as usize;
-        let mut c = a + 1;
-        std::iter::from_fn(move || {
-            if c >= end {
-                return None;
-            }
-            let here = c;
-            c = self.nodes[c].next as usize;
-            Some(here)
-        })
-    }
-
     /// The dual walk's decision for the pair (a, b), recursively.
     fn pair_walk(&self, a: usize, b: usize, test: &MutualTest<'_, D>, lists: &mut MutualLists) {
-        let (g, support, opening) = (test.g, test.support, test.opening);
         let (na, nb) = (&self.nodes[a], &self.nodes[b]);
         if a == b {
             if na.leaf {
@@ -204,9 +190,9 @@ impl<const D: usize> Tree<D> {
             lists.cells.push([a as u32, b as u32]);
         } else if both_leaves {
             lists.leaves.push([a as u32, b as u32]);
-        } else if na.leaf && leaf_takes_node(self, a, b, opening, g, support) {
+        } else if na.leaf && test.leaf_takes(self, a, b) {
             lists.leaf_cells.push([a as u32, b as u32]);
-        } else if nb.leaf && leaf_takes_node(self, b, a, opening, g, support) {
+        } else if nb.leaf && test.leaf_takes(self, b, a) {
             lists.leaf_cells.push([b as u32, a as u32]);
         } else if !na.leaf && (nb.leaf || na.b_max >= nb.b_max) {
             for c in self.children(a) {
@@ -329,13 +315,7 @@ impl<const D: usize> Tree<D> {
             });
             return;
         }
-        let mut children = Vec::with_capacity(1 << D);
-        let mut rest = out;
-        for c in self.children(a) {
-            let (mine, tail) = rest.split_at_mut(self.nodes[c].count as usize);
-            children.push((c, mine));
-            rest = tail;
-        }
+        let children = self.children_with_slots(a, out);
         children.into_par_iter().for_each(|(c, out)| {
             let to = to3(&self.nodes[c].com);
             let shifted = local.shifted(std::array::from_fn(|k| to[k] - centre[k]));
