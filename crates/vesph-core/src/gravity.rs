@@ -2826,7 +2826,8 @@ mod tests {
             // the terms: cell–cell ones only with the expansions, and fewer
             // in all than half the n² pairs of direct summation (at n = 3000
             // and θ = 0.6 the walk does about 0.3 n²), or three quarters for
-            // the mutual walk, which takes more pairs (0.51 n² with α = 1e-3)
+            // the mutual walk, which takes more pairs (0.51 n² with α = 1e-3):
+            // regression guards, vesph's own counts with a margin
             let n = pos.len() as u64;
             assert_eq!(counts.node_node > 0, method.expands());
             let total = counts.particle_particle + counts.particle_node + counts.node_node;
