@@ -71,9 +71,21 @@ pub struct Reach(pub f64);
 /// The candidates' radius over the support radius.
 const CANDIDATE_SLACK: f64 = 1.02;
 
+/// One candidate neighbour of the particle being solved.
+#[derive(Clone, Copy)]
+struct Candidate {
+    /// its entry
+    j: u32,
+    /// its distance r_ij
+    r: f64,
+    /// ∂W/∂r at r_ij and the h of the last sum over the candidates, kept so
+    /// that the flow terms at that h need no second kernel evaluation
+    slope: f64,
+}
+
 thread_local! {
-    /// candidate neighbours (index, r) of the particle being solved
-    static CANDIDATES: RefCell<Vec<(u32, f64)>> = const { RefCell::new(Vec::new()) };
+    /// candidate neighbours of the particle being solved
+    static CANDIDATES: RefCell<Vec<Candidate>> = const { RefCell::new(Vec::new()) };
 }
 
 /// What one evaluation of the sums at a trial h gives.
@@ -91,43 +103,69 @@ struct Sums {
 
 /// The sums over the candidates at h; with `FLOW` also the velocity
 /// divergence and curl. No data-dependent branches: candidates beyond the
-/// support add exactly zero.
+/// support add exactly zero. Each candidate keeps its ∂W/∂r for
+/// [`flow_sums`].
 #[inline]
 fn sums<const D: usize, const FLOW: bool>(
     kernel: &Kernel,
     h: f64,
     i: usize,
     parts: &Particles<D>,
-    cands: &[(u32, f64)],
+    cands: &mut [Candidate],
 ) -> Sums {
     let support = kernel.support_ratio() * h;
     let inv_support = 1.0 / support;
     let dim = kernel.dim() as f64;
-    let (xi, vi) = (parts.position[i], parts.velocity[i]);
     let mut s = Sums::default();
-    for &(j, r) in cands {
-        let j = j as usize;
+    for c in cands.iter_mut() {
+        let (j, r) = (c.j as usize, c.r);
         let z = parts.weight[j];
         let (w, dw) = kernel.w_dw_clamped(r, inv_support);
+        c.slope = dw;
         s.y += z * w;
         // ∂W/∂h = -(D W + r ∂W/∂r) / h
         s.dy -= z * (dim * w + r * dw);
         s.count += (r < support) as u32;
         if FLOW {
-            let dx = sub(&xi, &parts.position[j]);
-            let vij = sub(&vi, &parts.velocity[j]);
-            // ∇_i W = (dW/dr / r) dx; the particle itself (r = 0) adds nothing
-            let g = if r > 0.0 { z * dw / r } else { 0.0 };
-            // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (formulations.md (F6), notes [18])
-            s.div -= g * dot(&vij, &dx);
-            let c = cross(&vij, &dx);
-            for k in 0..3 {
-                s.curl[k] += g * c[k];
-            }
+            add_flow(&mut s, i, j, r, z, dw, parts);
         }
     }
     s.dy /= h;
     s
+}
+
+/// The velocity divergence and curl at the h of the last [`sums`], from the
+/// slopes it kept: the same terms in the same order, so the same bits as
+/// `sums::<D, true>` at that h, for a fraction of its cost.
+#[inline]
+fn flow_sums<const D: usize>(s: &mut Sums, i: usize, parts: &Particles<D>, cands: &[Candidate]) {
+    for c in cands {
+        let j = c.j as usize;
+        add_flow(s, i, j, c.r, parts.weight[j], c.slope, parts);
+    }
+}
+
+/// One candidate's terms of the Z-weighted velocity divergence and curl.
+#[inline(always)]
+fn add_flow<const D: usize>(
+    s: &mut Sums,
+    i: usize,
+    j: usize,
+    r: f64,
+    z: f64,
+    dw: f64,
+    parts: &Particles<D>,
+) {
+    let dx = sub(&parts.position[i], &parts.position[j]);
+    let vij = sub(&parts.velocity[i], &parts.velocity[j]);
+    // ∇_i W = (dW/dr / r) dx; the particle itself (r = 0) adds nothing
+    let g = if r > 0.0 { z * dw / r } else { 0.0 };
+    // (div v)_i = -(1/y_i) Σ_j Z_j v_ij·∇_i W_ij   (formulations.md (F6), notes [18])
+    s.div -= g * dot(&vij, &dx);
+    let c = cross(&vij, &dx);
+    for k in 0..3 {
+        s.curl[k] += g * c[k];
+    }
 }
 
 /// After this many iterations without an upper bracket on h, a Newton step past 2h doubles h
@@ -145,7 +183,7 @@ fn solve_one<const D: usize>(
     kernel: &Kernel,
     s: &SmoothingSettings,
     reach: Reach,
-    cands: &mut Vec<(u32, f64)>,
+    cands: &mut Vec<Candidate>,
 ) -> Result<SmoothResult> {
     let xi = parts.position[i];
     let zi = parts.weight[i];
@@ -175,7 +213,11 @@ fn solve_one<const D: usize>(
                 let d = sub(&xi, &parts.position[j]);
                 let r2 = dot(&d, &d);
                 if r2 < radius2 {
-                    cands.push((j as u32, r2.sqrt()));
+                    cands.push(Candidate {
+                        j: j as u32,
+                        r: r2.sqrt(),
+                        slope: 0.0,
+                    });
                 }
             });
         }
@@ -194,11 +236,10 @@ fn solve_one<const D: usize>(
         let h_target = s.eta * (zi / y).powf(1.0 / D as f64);
         self_share = zi * kernel.w(0.0, h) / y;
         if s.fixed_h || (h_target / h - 1.0).abs() < s.tolerance {
-            let sm = if last {
-                sm
-            } else {
-                sums::<D, true>(kernel, h, i, parts, cands)
-            };
+            let mut sm = sm;
+            if !last {
+                flow_sums(&mut sm, i, parts, cands);
+            }
             return Ok(finish::<D>(h, &sm, it as u32 + 1));
         }
         let hd = h.powi(D as i32);
@@ -457,6 +498,54 @@ mod tests {
         let y = direct_y(&p, &k, 0);
         assert!((p.h[0] / (ETA * p.weight[0] / y) - 1.0).abs() < 1e-6);
         assert!(p.h[0] > 0.1, "h = {} is not past the close pair", p.h[0]);
+    }
+
+    /// The flow terms from the kept slopes have the bits of a full sum with them: a solve that
+    /// converges at its first h may take them from there, and the results do not change.
+    #[test]
+    fn flow_terms_from_kept_slopes_have_the_bits_of_a_full_sum() {
+        let n = 40;
+        let x: Vec<[f64; 1]> = (0..n)
+            .map(|i| [0.05 * i as f64 + 0.013 * ((i * 7) % 5) as f64])
+            .collect();
+        let v: Vec<[f64; 1]> = (0..n)
+            .map(|i| [((i * 13) % 11) as f64 / 11.0 - 0.5])
+            .collect();
+        let mut p = Particles::from_state(
+            x,
+            v,
+            vec![1.0; n],
+            vec![1.0; n],
+            vec![0.05; n],
+            (0..n as u64).collect(),
+        );
+        p.weight = (0..n).map(|i| 1.0 + 0.1 * (i % 3) as f64).collect();
+        let k = Kernel::new(KernelKind::CubicSpline, 1);
+        for i in [0, 17, 39] {
+            let mut cands: Vec<Candidate> = (0..n)
+                .map(|j| (j, (p.position[i][0] - p.position[j][0]).abs()))
+                .filter(|&(_, r)| r < 0.3)
+                .map(|(j, r)| Candidate {
+                    j: j as u32,
+                    r,
+                    slope: f64::NAN,
+                })
+                .collect();
+            let full = sums::<1, true>(&k, 0.07, i, &p, &mut cands);
+            let mut kept = sums::<1, false>(&k, 0.07, i, &p, &mut cands);
+            flow_sums(&mut kept, i, &p, &cands);
+            assert!(full.div != 0.0, "particle {i}: the test cloud has no flow");
+            assert_eq!(full.div.to_bits(), kept.div.to_bits(), "particle {i}");
+            assert_eq!(
+                full.curl.map(f64::to_bits),
+                kept.curl.map(f64::to_bits),
+                "particle {i}"
+            );
+            assert_eq!(
+                (full.y.to_bits(), full.dy.to_bits()),
+                (kept.y.to_bits(), kept.dy.to_bits())
+            );
+        }
     }
 
     /// y_i = Σ_j Z_j W(r_ij, h_i) by a direct sum over every particle.
