@@ -1,8 +1,8 @@
 """A step that fails (issue 13 item 6): the engine undoes it, run() checkpoints the last good
 step and raises the error naming the checkpoint and the solver limits a resume may change; the
 run then goes on from that checkpoint with another limit. The failure used: the 2-D Sedov blast at
-16^2 with ssph, hydro.h_max_iterations = 3 and hydro.h_tolerance = 1e-7, enough for the lattice at t = 0 but not for a
-particle behind the shock at step 6 (with output.snapshots = 4), without conduction: with it the smoother blast
+16^2 with ssph, hydro.h_max_iterations = 3 and hydro.h_tolerance = 1e-10, enough for the lattice at t = 0 but not for
+a particle behind the shock at step 28 (with output.snapshots = 4), without conduction: with it the smoother blast
 never needs a fourth iteration."""
 
 import numpy as np
@@ -18,7 +18,7 @@ from vesph.snapshot import read_snapshot
 pytest.importorskip("vesph._engine")
 
 SETS = ["problem.resolution=16", "scheme.name=ssph", "output.snapshots=4", "output.plot=false", "run.threads=1",
-        "hydro.h_tolerance=1e-7", "conduction.alpha=0"]
+        "hydro.h_tolerance=1e-10", "conduction.alpha=0"]
 
 
 def params(*extra):
@@ -92,6 +92,6 @@ def test_the_solver_limits_may_change_on_resume_and_the_physics_may_not():
     check_resume_params(old, for_target(problem="sod", overrides=["scheme.name=pa", "scheme.max_iterations=500",
                                                                   "scheme.tolerance=1e-5",
                                                                   "hydro.h_max_iterations=100"]), "here")
-    for physics in ("scheme.alpha=0.1", "hydro.h_tolerance=1e-4", "hydro.eta=1.3"):
+    for physics in ("scheme.alpha=0.1", "hydro.h_tolerance=1e-5", "hydro.eta=1.3"):
         with pytest.raises(ValueError, match=physics.partition("=")[0] + " cannot change on resume"):
             check_resume_params(old, for_target(problem="sod", overrides=["scheme.name=pa", physics]), "here")

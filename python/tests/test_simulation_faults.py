@@ -85,10 +85,11 @@ def test_run_in_chunks_gives_the_same_steps_and_callbacks():
 
 
 def failing_sedov():
-    # hydro.h_max_iterations = 3 at h_tolerance 1e-7 is enough on the lattice at t = 0, not for a
-    # particle behind the blast's shock a few steps later (step 6 in 2-D at 16^2 with ssph)
+    # hydro.h_max_iterations = 3 at h_tolerance 1e-10 is enough on the lattice at t = 0, not for a
+    # particle behind the blast's shock later (the drift's prediction of h makes most solves converge
+    # at their first h, so only so tight a tolerance needs a fourth iteration there)
     return vesph.Simulation.from_problem("sedov", dim=2, resolution=16, scheme="ssph", threads=1,
-                                         **{"hydro.h_max_iterations": 3, "hydro.h_tolerance": 1e-7})
+                                         **{"hydro.h_max_iterations": 3, "hydro.h_tolerance": 1e-10})
 
 
 @pytest.mark.parametrize("how", ["run", "step"])

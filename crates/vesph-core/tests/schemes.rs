@@ -524,7 +524,8 @@ fn projected_sor_keeps_volumes_above_the_floor_where_the_exact_solve_goes_negati
 #[test]
 fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
     // the dissipation's density ρ_h = m (η/h)^D (formulations.md §5): ssph and disph solve
-    // h = η V^(1/D), so ρ_h = m/V to the h tolerance (1e-6 by default); pa and volume take
+    // h = η V^(1/D), so ρ_h = m/V to the h tolerance τ: the solve stops where
+    // |η (Z/y)^(1/D) / h − 1| < τ, so ρ_h = m (η/h)^D is within (1 + τ)^D − 1 of m/V; pa and volume take
     // h = η n^(-1/D) (F40), so ρ_h is the kernel's m n = Σ_j m_j W_ij (equal masses), which their
     // m/V need not be
     // (name, scheme, whether its h follows V)
@@ -562,7 +563,8 @@ fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
             };
             worst = worst.max((rho_h / want - 1.0).abs());
         }
-        eprintln!("{name}: rho_h against its density, {worst:.1e}");
-        assert!(worst < 1e-5, "{name}: rho_h off by {worst:e}");
+        let bound = (1.0 + sim.config.smoothing.tolerance).powi(2) - 1.0 + 1e-12;
+        eprintln!("{name}: rho_h against its density, {worst:.1e} (bound {bound:.1e})");
+        assert!(worst < bound, "{name}: rho_h off by {worst:e}, above {bound:e}");
     }
 }

@@ -35,7 +35,7 @@ impl Settings for Config {
         Key::new("hydro.gamma", Default::Float(5.0 / 3.0), Rule::above(1.0, false), "adiabatic index (default 5/3)"),
         Key::new("hydro.kernel", Default::Text("auto"), Rule::OneOf(KERNELS), "smoothing kernel; auto = the scheme's own (cubic for ssph/disph/pa, wendland-c4 for volume)"),
         Key::new("hydro.eta", Default::Float(0.0), Rule::above(0.0, true), "h = eta V^(1/D); 0 = the kernel's own: 1.5 for wendland-c4, 1.2348 for the others (48 nominal neighbours in 3-D with the cubic spline, as in SWIFT)"),
-        Key::new("hydro.h_tolerance", Default::Float(1e-6), Rule::above(0.0, false), "relative tolerance of the smoothing-length iteration"),
+        Key::new("hydro.h_tolerance", Default::Float(1e-4), Rule::above(0.0, false), "relative tolerance of the smoothing-length iteration"),
         Key::new("hydro.h_max_iterations", Default::Int(50), Rule::above(0.0, false), "maximum smoothing-length iterations"),
         Key::new("hydro.eos", Default::Text("ideal"), Rule::OneOf(&["ideal", "stiffened"]), "equation of state: ideal gas p = (gamma-1) rho u, or stiffened gas p = (gamma-1) rho u - gamma p_inf"),
         Key::new("hydro.p_inf", Default::Float(0.0), Rule::above(0.0, true), "stiffened gas: the stiffening pressure p_inf"),
