@@ -565,6 +565,9 @@ fn the_density_of_h_is_m_over_v_where_h_follows_v_and_m_n_where_it_follows_n() {
         }
         let bound = (1.0 + sim.config.smoothing.tolerance).powi(2) - 1.0 + 1e-12;
         eprintln!("{name}: rho_h against its density, {worst:.1e} (bound {bound:.1e})");
-        assert!(worst < bound, "{name}: rho_h off by {worst:e}, above {bound:e}");
+        assert!(
+            worst < bound,
+            "{name}: rho_h off by {worst:e}, above {bound:e}"
+        );
     }
 }

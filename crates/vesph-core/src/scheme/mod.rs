@@ -174,6 +174,14 @@ pub trait Scheme<const D: usize>: Send + Sync {
     fn local_volumes(&self) -> bool {
         false
     }
+    /// Whether the volume pass solves every h by the smoothing iteration (F9)
+    /// from the h it finds, so that the drift may move that first guess with
+    /// the velocity divergence. A scheme that sets h itself, from the number
+    /// density (F40) or held constant, answers false: the drift leaves its h
+    /// alone.
+    fn solves_h(&self) -> bool {
+        true
+    }
     /// Per axis, how far past an owned particle the scheme's passes update
     /// particles (beyond their supports), so that other ranks' particles there
     /// must come with all their neighbours ([`crate::ghosts`]). Zero for

@@ -529,6 +529,11 @@ impl<const D: usize> Scheme<D> for PressurePower {
         pass.run(&VolumeElementLaw)
     }
 
+    fn solves_h(&self) -> bool {
+        // known from the first volume pass, which comes before any drift
+        !self.number_density_h
+    }
+
     fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let mode = self.mode(pass.eos);
         self.synced = false;

@@ -22,10 +22,13 @@ impl<const D: usize> Simulation<D> {
             // the smoothing solve starts from h drifted with the velocity divergence,
             // h ∝ V^(1/D) with dV/dt = V ∇·v (as inactive particles drift it with
             // individual steps), so that most solves converge at their first h
-            let h_growth = if self.config.smoothing.fixed_h { 0.0 } else { dt / D as f64 };
+            let predict = !self.config.smoothing.fixed_h && self.scheme.solves_h();
+            let h_growth = dt / D as f64;
             let p = &mut self.parts;
             for i in 0..n {
-                p.h[i] *= (h_growth * p.div_v_volume[i]).exp();
+                if predict {
+                    p.h[i] *= (h_growth * p.div_v_volume[i]).exp();
+                }
                 for k in 0..D {
                     // kick (half), drift, then predict the full-step velocity
                     let vh = p.velocity[i][k] + half * p.acceleration[i][k];

@@ -268,6 +268,10 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         std::array::from_fn(|k| self.depth[k])
     }
 
+    fn solves_h(&self) -> bool {
+        false
+    }
+
     fn volumes(&mut self, pass: &mut VolumePass<'_, D>) -> Result<VolumeReport> {
         let n = pass.parts.n_owned;
         let mut report = VolumeReport::default();
