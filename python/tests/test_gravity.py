@@ -101,18 +101,35 @@ def test_the_mutual_walk_conserves_linear_momentum_to_round_off_on_the_evrard_co
     assert np.abs(t["momentum"]).max() < 1e-9 * scale
 
 
-def test_lagrangian_disph_holds_the_polytrope_in_equilibrium():
-    # issue 17 item 3's bounds (r90 within 2%, central density within 5%), here at 2176 particles and
-    # t = 3 (three dynamical times) for the suite's time; disph's Lagrangian law (F46), (F47) measured
-    # +1.1% / +2.1% (the notes' law +7.2% / +9.5%; docs/schemes/disph.md)
-    sim = Simulation.from_problem("polytrope", resolution=16, **{"scheme.name": "disph", "scheme.law": "lagrangian",
+def _polytrope_at_t3(scheme):
+    """(r90 error, central density error, relative energy change) of the 2176-particle n = 1 polytrope at
+    t = 3 (three dynamical times) with `scheme` and its Lagrangian pair law."""
+    sim = Simulation.from_problem("polytrope", resolution=16, **{"scheme.name": scheme, "scheme.law": "lagrangian",
                                                                  "time.end": 3.0, "run.threads": 1})
     e0 = sim.totals["energy"]
     sim.run()
     p = sim.particles
     m = sg.polytrope_metrics({"positions": p.positions, "masses": p.masses, "densities": p.densities}, 3.0, None)
-    assert abs(m["r90_error"]) < 0.02 and abs(m["central_density_error"]) < 0.05, m
-    assert abs(sim.totals["energy"] / e0 - 1) < 1e-3
+    return m["r90_error"], m["central_density_error"], sim.totals["energy"] / e0 - 1
+
+
+def test_lagrangian_disph_holds_the_polytrope_in_equilibrium():
+    # issue 17 item 3's bounds (r90 within 2%, central density within 5%), here at 2176 particles and
+    # t = 3 for the suite's time; disph's Lagrangian law (F46), (F47) measured +1.1% / +2.1% (the
+    # notes' law +7.2% / +9.5%; docs/schemes/disph.md)
+    r90, rho_c, de = _polytrope_at_t3("disph")
+    assert abs(r90) < 0.02 and abs(rho_c) < 0.05, (r90, rho_c)
+    assert abs(de) < 1e-3
+
+
+def test_lagrangian_pa_holds_the_polytrope_closer_than_the_notes_law():
+    # pa's Lagrangian law with h from the number density, (F48)-(F50): measured r90 +7.6%, central
+    # density +9.6%, where the notes' law (F14) gives +19.5% / +56%. The bounds (10% / 15%) are a
+    # regression guard from those measurements, not issue 17's 2% / 5%, which pa fails
+    # (docs/gravity.md); the energy bound is the physics of a conserving law
+    r90, rho_c, de = _polytrope_at_t3("pa")
+    assert abs(r90) < 0.10 and abs(rho_c) < 0.15, (r90, rho_c)
+    assert abs(de) < 1e-3
 
 
 def test_a_circular_orbit_in_a_point_mass_potential_stays_circular():

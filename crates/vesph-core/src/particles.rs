@@ -393,7 +393,10 @@ particle_fields! {
         pressure: f64 = 0.0;
         /// sound speed c(ρ, u) from the equation of state
         sound_speed: f64 = 0.0;
-        /// grad-h correction f_i = [1 + h/(D y) dy/dh]^-1 (Springel & Hernquist 2002)
+        /// grad-h term of the particle's pair law: where h follows y, the
+        /// correction f_i = [1 + h/(D y) dy/dh]^-1 (Springel & Hernquist 2002,
+        /// formulations.md (F20)); for `pa` with h from the number density and
+        /// the Lagrangian law, ψ_i of (F50); 1 where the law uses none
         grad_h: f64 = 1.0;
         /// (div v)_i estimated with the weights Z by the smoothing pass (notes
         /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]

@@ -8,7 +8,7 @@
 mod common;
 
 use vesph_core::scheme::{
-    DisphLaw, DisphSettings, PaSettings, SchemeChoice, VolumeSettings, VolumeSolver,
+    DisphSettings, Law, PaSettings, SchemeChoice, VolumeSettings, VolumeSolver,
 };
 use vesph_core::sim::{Config, Simulation};
 
@@ -34,12 +34,17 @@ fn config(scheme: SchemeChoice, dt: f64) -> Config {
 
 /// `pa` iterated to round-off, so that V is a function of the positions and energies.
 fn pa(alpha: f64) -> SchemeChoice {
-    SchemeChoice::PressurePower(PaSettings {
+    SchemeChoice::PressurePower(pa_settings(alpha))
+}
+
+/// pa's settings at `alpha`, solved to round-off.
+fn pa_settings(alpha: f64) -> PaSettings {
+    PaSettings {
         alpha,
         tolerance: 1e-12,
         max_iterations: 2000,
         ..PaSettings::default()
-    })
+    }
 }
 
 /// `volume` solved to round-off, by SOR or by CG.
@@ -137,7 +142,7 @@ fn disph_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
 /// disph with the Lagrangian law (F46), (F47): the kernels at each own h
 fn lagrangian_disph() -> SchemeChoice {
     SchemeChoice::Disph(DisphSettings {
-        law: DisphLaw::Lagrangian,
+        law: Law::Lagrangian,
     })
 }
 #[test]
@@ -160,6 +165,21 @@ fn pa_conserves_momentum_and_energy_error_falls_as_dt_squared_2d() {
 #[test]
 fn pa_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
     check_scheme::<3>(pa(0.25));
+}
+/// pa with the Lagrangian law where h follows the number density (F48)-(F50)
+fn lagrangian_pa() -> SchemeChoice {
+    SchemeChoice::PressurePower(PaSettings {
+        law: Law::Lagrangian,
+        ..pa_settings(0.25)
+    })
+}
+#[test]
+fn lagrangian_pa_conserves_momentum_and_energy_error_falls_as_dt_squared_2d() {
+    check_scheme::<2>(lagrangian_pa());
+}
+#[test]
+fn lagrangian_pa_conserves_momentum_and_energy_error_falls_as_dt_squared_3d() {
+    check_scheme::<3>(lagrangian_pa());
 }
 #[test]
 fn volume_conserves_momentum_and_energy_error_falls_as_dt_squared_1d() {

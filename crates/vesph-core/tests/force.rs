@@ -29,7 +29,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use vesph_core::scheme::{DisphLaw, DisphSettings, PaSettings, SchemeChoice, VolumeSettings};
+use vesph_core::scheme::{DisphSettings, Law, PaSettings, SchemeChoice, VolumeSettings};
 use vesph_core::sim::{Config, InitialState, Simulation};
 use vesph_core::{Kernel, KernelKind};
 
@@ -42,7 +42,7 @@ fn schemes() -> Vec<(&'static str, SchemeChoice)> {
         (
             "disph (lagrangian)",
             SchemeChoice::Disph(DisphSettings {
-                law: DisphLaw::Lagrangian,
+                law: Law::Lagrangian,
             }),
         ),
         (

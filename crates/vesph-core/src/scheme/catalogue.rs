@@ -5,7 +5,7 @@
 //! (`vesph._engine.schemes()`) instead of keeping their own.
 
 use super::{
-    DisphLaw, DisphSettings, PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings,
+    DisphSettings, Law, PaSettings, PaSolver, Relaxation, SchemeChoice, VolumeSettings,
     VolumeSolver, ZUpdate,
 };
 use crate::error::{Error, Result};
@@ -204,34 +204,27 @@ fn default_of(keys: &[Key], name: &str) -> Value {
         .expect("a key of the table")
 }
 
+/// `scheme.law`, a key of disph's and pa's tables.
+#[rustfmt::skip]
+const LAW_KEY: Key = Key::new("law", Default::Text("notes"), Rule::OneOf(Law::NAMES), "the pair law: notes = the notes' (F14), (F11) with the symmetrised kernel; lagrangian = the family's law from the Lagrangian (Hopkins 2013), each kernel at its own h with the grad-h terms of how h is set: for disph the published DISPH (Saitoh & Makino 2013), (F46), (F47); for pa, whose h follows the number density, (F48)-(F50). It holds a self-gravitating star in equilibrium far better (docs/gravity.md)");
+
 impl Settings for DisphSettings {
     const PREFIX: &'static str = "scheme.";
     #[rustfmt::skip]
     const KEYS: &'static [Key] = &[
-        Key::new("law", Default::Text("notes"), Rule::OneOf(&["notes", "lagrangian"]), "the pair law: notes = the notes' (F14), (F11) with the symmetrised kernel; lagrangian = the published DISPH from the Lagrangian with grad-h terms (Saitoh & Makino 2013), (F46), (F47): each kernel at its own h, which keeps a self-gravitating star in equilibrium (docs/gravity.md)"),
+        LAW_KEY,
     ];
 
     fn get(&self, name: &str) -> Value {
         match name {
-            "law" => Value::Text(
-                match self.law {
-                    DisphLaw::Notes => "notes",
-                    DisphLaw::Lagrangian => "lagrangian",
-                }
-                .into(),
-            ),
+            "law" => Value::Text(self.law.name().into()),
             _ => unreachable!("disph has no setting {name}"),
         }
     }
 
     fn put(&mut self, name: &str, v: &Value) {
         match name {
-            "law" => {
-                self.law = match v.as_text() {
-                    "lagrangian" => DisphLaw::Lagrangian,
-                    _ => DisphLaw::Notes,
-                }
-            }
+            "law" => self.law = Law::from_name(v.as_text()),
             _ => unreachable!("disph has no setting {name}"),
         }
     }
@@ -247,6 +240,7 @@ impl Settings for PaSettings {
         Key::new("max_iterations", Default::Int(200), Rule::above(0.0, false), "maximum number of Newton steps or fixed-point iterations per step; more is an error naming the residual"),
         Key::new("solver", Default::Text("newton"), Rule::OneOf(&["newton", "fixed-point"]), "how Z is solved at fixed h (formulations.md §3): newton, Newton's method in ln y with a conjugate-gradient solve per step; fixed-point, the iteration (F27), (F28) with the update set by scheme.relaxation"),
         Key::new("resync_every", Default::Int(10), Rule::above(0.0, false), "evolve mode: re-synchronise Z by iteration every N steps"),
+        LAW_KEY,
         Key::new("relaxation", Default::Text("log"), Rule::OneOf(&["log", "plain"]), "solver fixed-point: the iteration's update of y: log, ln y <- (1-alpha) ln y_old + alpha ln sum Z W (formulations.md §3; converges for every alpha); plain, the notes' y <- sum Z W, (F27), (F28), notes [31], [32] (diverges for alpha < 1/2)"),
     ];
 
@@ -280,6 +274,7 @@ impl Settings for PaSettings {
                 }
                 .into(),
             ),
+            "law" => Value::Text(self.law.name().into()),
             _ => unreachable!("pa has no setting {name}"),
         }
     }
@@ -315,6 +310,7 @@ impl Settings for PaSettings {
                     _ => Relaxation::Log,
                 }
             }
+            "law" => self.law = Law::from_name(v.as_text()),
             _ => unreachable!("pa has no setting {name}"),
         }
     }

@@ -4,27 +4,16 @@
 //!
 //! The constant (γ-1) of the weight cancels in V and is dropped.
 
-use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
+use super::{Law, Scheme, VolumeElementLaw, VolumePass, VolumeReport};
 use crate::error::Result;
 use crate::force::{ForcePass, PairLaw};
 use crate::particles::Particles;
-
-/// Which pair law `disph` moves its particles with (`scheme.law`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum DisphLaw {
-    /// the notes' law with the symmetrised kernel, (F14), (F11), (F17)
-    #[default]
-    Notes,
-    /// the law derived from the Lagrangian with grad-h terms, as published
-    /// (Saitoh & Makino 2013), (F46), (F47): [`LagrangianDisphLaw`]
-    Lagrangian,
-}
 
 /// `disph`'s own settings (`scheme.*`; the table is in `catalogue.rs`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DisphSettings {
     /// the pair law (`scheme.law`)
-    pub law: DisphLaw,
+    pub law: Law,
 }
 
 /// Energy-weighted DISPH (`disph`): Z = U, volumes V = U/q, and the notes'
@@ -72,8 +61,8 @@ impl<const D: usize> Scheme<D> for Disph {
 
     fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
         match self.settings.law {
-            DisphLaw::Notes => pass.run(&VolumeElementLaw),
-            DisphLaw::Lagrangian => pass.run(&LagrangianDisphLaw),
+            Law::Notes => pass.run(&VolumeElementLaw),
+            Law::Lagrangian => pass.run(&LagrangianDisphLaw),
         }
     }
 

@@ -242,6 +242,40 @@ impl SparseRows {
 }
 
 impl SparseRows {
+    /// ψ_i = h_i/(D n_i Ω_i) ∂y_i/∂h_i with Ω_i = 1 + h_i/(D n_i) ∂n_i/∂h_i
+    /// (formulations.md (F50)): the grad-h term of the Lagrangian law (F48)
+    /// where h follows the number density n_i = Σ_j W(r_ij, h_i), for row
+    /// `i` at the h of the last build, with y_i = Σ_j Z_j W(r_ij, h_i) and
+    /// each Z read through `weight_of`.
+    pub fn grad_h_term<const D: usize>(
+        &self,
+        pass: &VolumePass<'_, D>,
+        i: usize,
+        weight_of: impl Fn(usize) -> f64,
+    ) -> f64 {
+        let p = &*pass.parts;
+        let dim = D as f64;
+        let inv_support = 1.0 / (pass.kernel.support_ratio() * p.h[i]);
+        let xi = p.position[i];
+        // h ∂W/∂h = -(D W + r ∂W/∂r), here and below summed as h ∂n/∂h and h ∂y/∂h
+        let (w0, _) = pass.kernel.w_dw_clamped(0.0, inv_support);
+        let (mut n, mut h_dn) = (w0, -dim * w0);
+        let mut h_dy = weight_of(i) * h_dn;
+        let (a, b) = self.entries(i);
+        for e in a..b {
+            let j = self.columns[e] as usize;
+            let d = sub(&xi, &p.position[j]);
+            let r = dot(&d, &d).sqrt();
+            let (w, dw) = pass.kernel.w_dw_clamped(r, inv_support);
+            let h_dw = -(dim * w + r * dw);
+            n += w;
+            h_dn += h_dw;
+            h_dy += weight_of(j) * h_dw;
+        }
+        let omega = 1.0 + h_dn / (dim * n);
+        h_dy / (dim * n * omega)
+    }
+
     /// `out_i = (A x)_i` for the owned rows; `x` holds every entry, its
     /// ghosts refreshed by the caller.
     pub fn product<const D: usize>(

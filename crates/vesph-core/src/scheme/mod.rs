@@ -14,7 +14,7 @@ mod ssph;
 mod volume;
 
 pub use catalogue::{Dissipation, Power, Quantity, SchemeInfo, GRAVITY_DISSIPATION, SCHEMES};
-pub use disph::{Disph, DisphLaw, DisphSettings};
+pub use disph::{Disph, DisphSettings};
 pub use pa::{PaSettings, PaSolver, PressurePower, Relaxation, ZUpdate};
 pub use ssph::Ssph;
 pub use volume::{VolumeScheme, VolumeSettings, VolumeSolver};
@@ -28,6 +28,40 @@ use crate::ghosts::GhostLayer;
 use crate::kernel::Kernel;
 use crate::particles::Particles;
 use crate::smoothing::{self, Reach, SmoothingReport, SmoothingSettings};
+
+/// Which pair law a scheme moves its particles with (`scheme.law`, a setting
+/// of disph and pa).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Law {
+    /// the notes' law with the symmetrised kernel, (F14), (F11), (F17):
+    /// [`VolumeElementLaw`]
+    #[default]
+    Notes,
+    /// the family's law from the Lagrangian (Hopkins 2013, eq. 11): each
+    /// kernel at its own h, with the grad-h terms of how h is set. disph's is
+    /// the published DISPH, (F46), (F47); pa's, with h from the number
+    /// density, (F48)-(F50)
+    Lagrangian,
+}
+
+impl Law {
+    /// The names `scheme.law` takes, in the order of the variants.
+    pub const NAMES: &'static [&'static str] = &["notes", "lagrangian"];
+
+    /// This law's name in the parameter file.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// The law named `name` (one of [`Self::NAMES`], which the settings table checks).
+    pub fn from_name(name: &str) -> Self {
+        if name == Self::NAMES[1] {
+            Law::Lagrangian
+        } else {
+            Law::Notes
+        }
+    }
+}
 
 /// The notes' pair law, shared by disph, pa and volume, with the symmetrised
 /// kernel W_ij = ½[W(h_i) + W(h_j)] (formulations.md (F17)):

@@ -19,12 +19,15 @@
 //! viscous heating, dZ/dt = Z α (dU/dt)_visc / U; it is evolved without
 //! re-synchronisation.
 
+use super::disph::LagrangianDisphLaw;
 use super::matrix::{next_h, number_density_h, SparseRows};
-use super::{Scheme, VolumeElementLaw, VolumePass, VolumeReport};
+use super::{Law, Scheme, VolumeElementLaw, VolumePass, VolumeReport};
+use rayon::prelude::*;
+
 use crate::comm::{order_free_sums, Comm};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
-use crate::force::ForcePass;
+use crate::force::{ForcePass, PairLaw};
 use crate::particles::Particles;
 use crate::settings::Settings;
 
@@ -74,6 +77,8 @@ pub struct PaSettings {
     pub solver: PaSolver,
     /// the fixed-point iteration's update of y
     pub relaxation: Relaxation,
+    /// the pair law (`scheme.law`)
+    pub law: Law,
 }
 
 impl Default for PaSettings {
@@ -86,6 +91,7 @@ impl Default for PaSettings {
             max_iterations: 0,
             solver: PaSolver::Newton,
             relaxation: Relaxation::Log,
+            law: Law::Notes,
         }
         .with_defaults()
     }
@@ -130,6 +136,32 @@ fn newton_forcing(residual: f64, tolerance: f64) -> f64 {
         .min(0.1)
 }
 
+/// The family's Lagrangian law where h follows the number density n (F40)
+/// (Hopkins 2013, MNRAS 428, 2840, eqs. 9-11, with x = Z): each kernel at
+/// its own h,
+///   m_i dv_i/dt = -Σ_j [V_i p_i/y_i (Z_j − ψ_i) ∇_i W(h_i) + V_j p_j/y_j (Z_i − ψ_j) ∇_i W(h_j)]   (F48)
+///   dU_i/dt     =  Σ_j V_i p_i/y_i (Z_j − ψ_i) v_ij·∇_i W(h_i)                                   (F49)
+/// with ψ_i = h_i/(D n_i Ω_i) ∂y_i/∂h_i and Ω_i = 1 + h_i/(D n_i) ∂n_i/∂h_i
+/// (F50), which `pa` keeps in `grad_h`: how y_i moves with h_i as h_i follows n_i.
+/// (With Z = 1, so y = n, this is standard SPH's grad-h factor 1/Ω.)
+pub struct LagrangianNumberDensityLaw;
+
+impl<const D: usize> PairLaw<D> for LagrangianNumberDensityLaw {
+    #[inline(always)]
+    fn pair(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64) {
+        let (c, own, _) = self.pair_both(p, i, j, gi, gj);
+        (c, own)
+    }
+
+    #[inline(always)]
+    fn pair_both(&self, p: &Particles<D>, i: usize, j: usize, gi: f64, gj: f64) -> (f64, f64, f64) {
+        let own = p.volume[i] * p.pressure[i] / p.smoothed[i] * (p.weight[j] - p.grad_h[i]) * gi;
+        let other = p.volume[j] * p.pressure[j] / p.smoothed[j] * (p.weight[i] - p.grad_h[j]) * gj;
+        // (own + other is other + own bit for bit: c is symmetric)
+        (own + other, own, other)
+    }
+}
+
 /// Pressure-power SPH (`pa`), y = p^α (formulations.md §3): its settings and
 /// the solver's state and work arrays, kept between steps (no allocation in a step).
 pub struct PressurePower {
@@ -155,6 +187,8 @@ pub struct PressurePower {
     scaled: Vec<f64>,
     scale: Vec<f64>,
     divcurl: Vec<(f64, f64, u32)>,
+    /// ψ_i of (F50) per owned particle, for the Lagrangian law
+    grad_h_terms: Vec<f64>,
 }
 
 /// Σ_i a_i b_i over the owned entries of every rank, the same bits whatever
@@ -184,6 +218,7 @@ impl PressurePower {
             scaled: Vec::new(),
             scale: Vec::new(),
             divcurl: Vec::new(),
+            grad_h_terms: Vec::new(),
         }
     }
 
@@ -514,6 +549,20 @@ impl PressurePower {
             p.grad_h[i] = 1.0;
         }
         pass.ghosts.copy_field(&mut pass.parts.volume, n);
+        if self.s.law == Law::Lagrangian {
+            // ψ_i of (F50) for the Lagrangian law (F48), in the grad-h slot
+            let view: &VolumePass<'_, D> = pass;
+            let ghosts = view.ghosts;
+            self.grad_h_terms.resize(n, 0.0);
+            let rows = &self.rows;
+            self.grad_h_terms
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, psi)| {
+                    *psi = rows.grad_h_term(view, i, |j| view.parts.weight[ghosts.resolve(j, n)]);
+                });
+            pass.parts.grad_h[..n].copy_from_slice(&self.grad_h_terms);
+        }
         self.rows.set_balsara_inputs(pass, &mut self.divcurl);
         self.started = true;
         Ok(report)
@@ -526,7 +575,13 @@ impl<const D: usize> Scheme<D> for PressurePower {
     }
 
     fn forces(&self, pass: &ForcePass<'_, D>) -> u64 {
-        pass.run(&VolumeElementLaw)
+        match self.s.law {
+            Law::Notes => pass.run(&VolumeElementLaw),
+            // h from the number density (every mode but DISPH's)
+            Law::Lagrangian if self.number_density_h => pass.run(&LagrangianNumberDensityLaw),
+            // the DISPH mode solves h from y = p, as disph does
+            Law::Lagrangian => pass.run(&LagrangianDisphLaw),
+        }
     }
 
     fn solves_h(&self) -> bool {
