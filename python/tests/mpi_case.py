@@ -38,6 +38,8 @@ def main(problem, dim, resolution, scheme, steps, out):
         extra["individual_steps"] = True
     if os.environ.get("GRAVITY_ONLY"):
         extra["hydro_forces"] = False
+    if os.environ.get("LAGRANGIAN_LAW"):
+        extra["scheme_law"] = "lagrangian"
     if os.environ.get("DISSIPATION_SWITCHES"):
         # the time-dependent viscosity (off by default) and conduction at Price's strength, not the default 8
         extra.update(conduction_alpha=1.0, viscosity_time_dependent=True)

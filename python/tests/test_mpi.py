@@ -105,6 +105,17 @@ INDIVIDUAL = {"INDIVIDUAL_STEPS": "1"}
 
 
 @pytest.mark.parametrize("ranks", [2, 4])
+@pytest.mark.parametrize("scheme,case", [("disph", "kh-2d"), ("pa", "kh-2d"), ("pa", "sod-3d")])
+def test_the_lagrangian_laws_under_mpi_match_the_serial_run(scheme, case, ranks, tmp_path):
+    # each kernel at its own h, with the grad-h terms (disph's f, pa's psi (F50)) crossing the ranks as ghosts
+    law = {"LAGRANGIAN_LAW": "1"}
+    ref = launch(0, case, scheme, tmp_path / "serial.npz", law)
+    got = launch(ranks, case, scheme, tmp_path / "mpi.npz", law)
+    assert worst_difference(ref, serial(case, scheme, tmp_path)) > 1e-6  # the law does act
+    assert_same_bits(ref, got)
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
 @pytest.mark.parametrize("scheme", ["ssph", "disph", "pa"])
 def test_conduction_and_the_viscosity_switch_under_mpi_match_the_serial_run(scheme, ranks, tmp_path):
     # each particle's alpha and the conduction of its neighbours' energy cross the ranks as ghosts
