@@ -326,10 +326,10 @@ SUITE = [
          full_skip={"volume": VOLUME_UNDER_GRAVITY, "pa:0.25@27": PA_POLYTROPE},
          setup=POLYTROPE_SETUP, thresholds=_polytrope_thresholds(DEFAULT_SCHEMES)),
     Case("polytrope", 3, (16,), (16, 27), end_quick=3.0, end_full=10.0, figure="radial", order_metric="r90_error",
-         name="polytrope-3d-lagrangian", schemes=("disph", "pa:0.25"), extra=("scheme.law=lagrangian",),
+         name="polytrope-3d-lagrangian", schemes=("disph", "pa:0.25", "pa:0.75"), extra=("scheme.law=lagrangian",),
          setup=POLYTROPE_SETUP + " disph and pa with the Lagrangian pair law (scheme.law: lagrangian, "
          "formulations.md (F46), (F47) for disph, (F48)-(F50) for pa, whose h follows the number density).",
-         thresholds=_polytrope_thresholds(("disph", "pa:0.25"))),
+         thresholds=_polytrope_thresholds(("disph", "pa:0.25", "pa:0.75"))),
     Case("evrard", 3, (27,), (12, 27), figure="radial", order_metric="l1_rho",
          setup="Evrard's (1988) collapse, ρ = 1/(2πr), u = 0.05, γ = 5/3, G = M = R = 1, softening 0.01, "
          "t = 0.8, about 10^4 particles; against the 1-D Lagrangian reference of vesph.exact.evrard at 5000 "
