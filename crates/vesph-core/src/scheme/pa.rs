@@ -19,11 +19,11 @@
 //! viscous heating, dZ/dt = Z α (dU/dt)_visc / U; it is evolved without
 //! re-synchronisation.
 
+use rayon::prelude::*;
+
 use super::disph::LagrangianDisphLaw;
 use super::matrix::{next_h, number_density_h, SparseRows};
 use super::{Law, Scheme, VolumeElementLaw, VolumePass, VolumeReport};
-use rayon::prelude::*;
-
 use crate::comm::{order_free_sums, Comm};
 use crate::eos::EquationOfState;
 use crate::error::{Error, Result};
