@@ -187,8 +187,6 @@ pub struct PressurePower {
     scaled: Vec<f64>,
     scale: Vec<f64>,
     divcurl: Vec<(f64, f64, u32)>,
-    /// ψ_i of (F50) per owned particle, for the Lagrangian law
-    grad_h_terms: Vec<f64>,
 }
 
 /// Σ_i a_i b_i over the owned entries of every rank, the same bits whatever
@@ -218,7 +216,6 @@ impl PressurePower {
             scaled: Vec::new(),
             scale: Vec::new(),
             divcurl: Vec::new(),
-            grad_h_terms: Vec::new(),
         }
     }
 
@@ -541,27 +538,27 @@ impl PressurePower {
             self.sums.resize(n, 0.0);
             self.smooth_weights(pass);
         }
+        let lagrangian = self.s.law == Law::Lagrangian;
         let p = &mut *pass.parts;
         for i in 0..n {
             // y = Σ_j Z_j W_ij and V = Z / y   (F2), (F3); notes [14], [15]
             p.smoothed[i] = self.sums[i];
             p.volume[i] = p.weight[i] / self.sums[i];
-            p.grad_h[i] = 1.0;
+        }
+        if !lagrangian {
+            p.grad_h[..n].fill(1.0);
         }
         pass.ghosts.copy_field(&mut pass.parts.volume, n);
-        if self.s.law == Law::Lagrangian {
-            // ψ_i of (F50) for the Lagrangian law (F48), in the grad-h slot
+        if lagrangian {
+            // ψ_i of (F50) for the Lagrangian law (F48), in the grad-h slot, taken out of the
+            // particles meanwhile so that the rows can read them
+            let mut psi = std::mem::take(&mut pass.parts.grad_h);
             let view: &VolumePass<'_, D> = pass;
-            let ghosts = view.ghosts;
-            self.grad_h_terms.resize(n, 0.0);
-            let rows = &self.rows;
-            self.grad_h_terms
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(i, psi)| {
-                    *psi = rows.grad_h_term(view, i, |j| view.parts.weight[ghosts.resolve(j, n)]);
-                });
-            pass.parts.grad_h[..n].copy_from_slice(&self.grad_h_terms);
+            let (rows, ghosts) = (&self.rows, view.ghosts);
+            psi[..n].par_iter_mut().enumerate().for_each(|(i, psi)| {
+                *psi = rows.grad_h_term(view, i, |j| view.parts.weight[ghosts.resolve(j, n)]);
+            });
+            pass.parts.grad_h = psi;
         }
         self.rows.set_balsara_inputs(pass, &mut self.divcurl);
         self.started = true;
