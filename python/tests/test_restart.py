@@ -115,11 +115,14 @@ def test_a_failing_run_names_particle_step_pass_and_scheme_and_keeps_its_checkpo
 
 
 # the particle fields' checkpoint names before issue 12 renamed them
-OLD_NAMES = {"thermal_energy": "energy", "thermal_energy_half": "energy_half", "balsara_div_v": "div_v",
+OLD_NAMES = {"thermal_energy": "energy", "balsara_div_v": "div_v",
              "div_v_volume": "velocity_divergence"}
 
 
 def test_a_checkpoint_with_the_old_field_names_resumes_as_the_new_one(tmp_path):
+    """Old names are read as the new ones, and the half-step arrays that older checkpoints
+    held (every step sets them before reading them) are ignored: with any values in them,
+    the resumed run steps to the same bits."""
     from vesph.checkpoint import find_checkpoint
     from vesph.run import resume_state
 
@@ -128,14 +131,21 @@ def test_a_checkpoint_with_the_old_field_names_resumes_as_the_new_one(tmp_path):
     assert r.returncode == 0, r.stderr
     ck = find_checkpoint(out)
     assert OLD_NAMES.keys() <= ck["state"].keys()
-    old = dict(ck, state={OLD_NAMES.get(k, k): v for k, v in ck["state"].items()})
+    old_state = {OLD_NAMES.get(k, k): v for k, v in ck["state"].items()}
+    rng = np.random.default_rng(3)
+    n = len(old_state["position"])
+    old_state.update(velocity_half=rng.random(old_state["velocity"].shape), energy_half=rng.random(n),
+                     evolved_half=rng.random(n))
+    old = dict(ck, state=old_state)
     new_engine, old_engine = resume_state(ck)[2], resume_state(old)[2]
     a, b = new_engine.state(), old_engine.state()
-    assert a.keys() == b.keys()
+    assert a.keys() == b.keys() and "velocity_half" not in a
     for k in a:
         assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
     new_engine.step(), old_engine.step()
-    assert np.array_equal(new_engine.state()["position"], old_engine.state()["position"])
+    a, b = new_engine.state(), old_engine.state()
+    for k in a:
+        assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), k
 
 
 def test_a_checkpoint_array_of_the_wrong_length_is_refused_naming_it_and_both_lengths():

@@ -304,6 +304,8 @@ impl<const D: usize> GhostLayer<D> {
             .collect();
         self.received.clear();
         self.received.resize(size, 0);
+        // each entry is its visible words and the image flag
+        parts.reserve_entries(b.recv.len() / (Particles::<D>::VISIBLE_WORDS + 1));
         while at < b.recv.len() {
             let from = ends.partition_point(|&e| e <= at);
             self.received[from] += 1;

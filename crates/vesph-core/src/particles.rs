@@ -248,6 +248,26 @@ macro_rules! particle_fields {
                 $( field_info!($of, Owned, $ot $(, $($oo)*)?), )*
             ];
 
+            /// The words of one packed neighbour-visible entry ([`Self::pack_visible`]).
+            pub const VISIBLE_WORDS: usize =
+                0 $( + <$st as Words>::WORDS )* $( + <$ct as Words>::WORDS )*;
+
+            /// Makes room for `extra` more entries of every neighbour-visible
+            /// field, with a quarter more to spare, when they do not fit:
+            /// `Vec`'s own growth would double the arrays' storage (a second
+            /// copy of the owned particles' fields for every few ghosts), and
+            /// the spare keeps a later pass with a few more ghosts from
+            /// allocating again.
+            pub fn reserve_entries(&mut self, extra: usize) {
+                let len = self.len();
+                if self.position.capacity() >= len + extra {
+                    return;
+                }
+                let room = extra + extra / 4;
+                $( self.$sf.reserve_exact(len + room - self.$sf.len()); )*
+                $( self.$cf.reserve_exact(len + room - self.$cf.len()); )*
+            }
+
             /// `n` owned particles, every field at its initial value.
             pub fn with_len(n: usize) -> Self {
                 Particles {
@@ -269,43 +289,49 @@ macro_rules! particle_fields {
             }
 
             /// Saves into `saved` the owned entries of every field a step may
-            /// change ([`FieldInfo::restored`]): a step's restore point. It
-            /// reuses `saved`'s storage (no allocation once it has held as
-            /// many entries), and copies the fields side by side on the
-            /// current thread pool once the storage suffices (allocating from
-            /// several threads at once would spread the arrays over the
-            /// allocator's per-thread arenas). Ghosts are not saved: every
-            /// pass that reads them builds them first.
-            pub fn save_into(&self, saved: &mut Self) {
+            /// change ([`FieldInfo::restored`]) but those named in `unchanged`
+            /// (fields the run's settings never write, such as the potential
+            /// without gravity): a step's restore point. It reuses `saved`'s
+            /// storage (no allocation once it has held as many entries), and
+            /// copies the fields side by side on the current thread pool once
+            /// the storage suffices (allocating from several threads at once
+            /// would spread the arrays over the allocator's per-thread
+            /// arenas). Ghosts are not saved: every pass that reads them
+            /// builds them first.
+            pub fn save_into(&self, saved: &mut Self, unchanged: &[&str]) {
                 let n = self.n_owned;
                 saved.n_owned = n;
+                let kept = |name: &str| !unchanged.contains(&name);
                 let fits = true
                     $( && (!restored!($($($so)*)?) || saved.$sf.capacity() >= n) )*
                     $( && (!restored!($($($co)*)?) || saved.$cf.capacity() >= n) )*
-                    $( && (!restored!($($($oo)*)?) || saved.$of.capacity() >= n) )*;
+                    $( && (!restored!($($($oo)*)?) || !kept(stringify!($of)) || saved.$of.capacity() >= n) )*;
+                $( if !kept(stringify!($of)) { saved.$of = Vec::new(); } )*
                 if !fits {
                     $( if restored!($($($so)*)?) { save_owned(&mut saved.$sf, &self.$sf, n); } )*
                     $( if restored!($($($co)*)?) { save_owned(&mut saved.$cf, &self.$cf, n); } )*
-                    $( if restored!($($($oo)*)?) { save_owned(&mut saved.$of, &self.$of, n); } )*
+                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { save_owned(&mut saved.$of, &self.$of, n); } )*
                     return;
                 }
                 rayon::scope(|s| {
                     $( if restored!($($($so)*)?) { s.spawn(|_| save_owned(&mut saved.$sf, &self.$sf, n)); } )*
                     $( if restored!($($($co)*)?) { s.spawn(|_| save_owned(&mut saved.$cf, &self.$cf, n)); } )*
-                    $( if restored!($($($oo)*)?) { s.spawn(|_| save_owned(&mut saved.$of, &self.$of, n)); } )*
+                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { s.spawn(|_| save_owned(&mut saved.$of, &self.$of, n)); } )*
                 });
             }
 
-            /// Puts back what [`Self::save_into`] saved, and drops the ghosts
-            /// (the next pass builds them again). The owned particles must
-            /// be the ones saved: a step never adds, removes or reorders them.
-            pub fn restore_from(&mut self, saved: &Self) {
+            /// Puts back what [`Self::save_into`] saved with the same
+            /// `unchanged`, and drops the ghosts (the next pass builds them
+            /// again). The owned particles must be the ones saved: a step
+            /// never adds, removes or reorders them.
+            pub fn restore_from(&mut self, saved: &Self, unchanged: &[&str]) {
                 assert_eq!(self.n_owned, saved.n_owned, "a step changed the owned particles");
                 self.truncate_ghosts();
+                let kept = |name: &str| !unchanged.contains(&name);
                 rayon::scope(|s| {
                     $( if restored!($($($so)*)?) { s.spawn(|_| self.$sf.copy_from_slice(&saved.$sf)); } )*
                     $( if restored!($($($co)*)?) { s.spawn(|_| self.$cf.copy_from_slice(&saved.$cf)); } )*
-                    $( if restored!($($($oo)*)?) { s.spawn(|_| self.$of.copy_from_slice(&saved.$of)); } )*
+                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { s.spawn(|_| self.$of.copy_from_slice(&saved.$of)); } )*
                 });
             }
 
@@ -419,10 +445,12 @@ particle_fields! {
         heating: f64 = 0.0;
         /// maximum signal velocity over neighbours (for the CFL condition)
         signal_velocity: f64 = 0.0;
-        /// velocity after the first half kick
-        velocity_half: Vector<D> = [0.0; D];
-        /// thermal energy U after the first half kick
-        thermal_energy_half: f64 = 0.0, [was "energy_half"];
+        /// velocity after the first half kick (every step, global or a
+        /// cycle, opens with that kick for every particle, so it means
+        /// nothing between steps)
+        velocity_half: Vector<D> = [0.0; D], [scratch];
+        /// thermal energy U after the first half kick (as `velocity_half`)
+        thermal_energy_half: f64 = 0.0, [scratch];
         /// (div v)_i = -Σ_j V_j v_ij·∇_i W_ij with the volumes V from the force
         /// pass (notes [6], [18]): drives dV/dt, dZ/dt and the drift of V and h
         /// with individual steps; compare [`Self::balsara_div_v`]
@@ -440,8 +468,8 @@ particle_fields! {
         /// a scheme's own evolved variable (Z for `pa` evolve, V for `volume`), kicked
         /// by the integrator like U without knowing what it is
         evolved: f64 = 0.0;
-        /// the evolved variable after the first half kick
-        evolved_half: f64 = 0.0;
+        /// the evolved variable after the first half kick (as `velocity_half`)
+        evolved_half: f64 = 0.0, [scratch];
         /// d(evolved)/dt, set by the scheme after the force pass
         evolved_rate: f64 = 0.0;
         /// a scheme's own scratch within one volume pass (`pa`: its first
@@ -566,6 +594,7 @@ impl<const D: usize> Particles<D> {
             return;
         };
         let (len, s) = (self.n_owned + origins.len(), first.source);
+        self.reserve_entries(origins.len());
         self.position.resize(len, self.position[s]);
         for_each_copied_field!(self, v => v.resize(len, v[s]));
         self.refresh_ghosts(origins);
@@ -666,6 +695,8 @@ impl<const D: usize> Particles<D> {
 
 /// A field value as f64 words in a message (integers bit for bit).
 pub trait Words: Sized {
+    /// how many words a value takes
+    const WORDS: usize;
     /// Appends the value's words to `out`.
     fn put(&self, out: &mut Vec<f64>);
     /// Reads a value from `w` at `at`, advancing `at` past it.
@@ -673,6 +704,7 @@ pub trait Words: Sized {
 }
 
 impl Words for f64 {
+    const WORDS: usize = 1;
     #[inline]
     fn put(&self, out: &mut Vec<f64>) {
         out.push(*self);
@@ -685,6 +717,7 @@ impl Words for f64 {
 }
 
 impl Words for u64 {
+    const WORDS: usize = 1;
     #[inline]
     fn put(&self, out: &mut Vec<f64>) {
         out.push(f64::from_bits(*self));
@@ -697,6 +730,7 @@ impl Words for u64 {
 }
 
 impl Words for u32 {
+    const WORDS: usize = 1;
     #[inline]
     fn put(&self, out: &mut Vec<f64>) {
         out.push(f64::from_bits(*self as u64));
@@ -709,6 +743,7 @@ impl Words for u32 {
 }
 
 impl<const D: usize> Words for [f64; D] {
+    const WORDS: usize = D;
     #[inline]
     fn put(&self, out: &mut Vec<f64>) {
         out.extend_from_slice(self);
@@ -750,7 +785,7 @@ mod tests {
             assert_eq!(kind, f.kind, "{}", f.name);
         }
         assert_eq!(fields[0].name, "position");
-        assert_eq!(fields.iter().filter(|f| f.checkpointed).count(), 31);
+        assert_eq!(fields.iter().filter(|f| f.checkpointed).count(), 28);
         let copied = fields.iter().filter(|f| f.scope == FieldScope::Copied);
         assert_eq!(copied.count(), 18);
     }

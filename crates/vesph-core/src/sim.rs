@@ -61,16 +61,19 @@ pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
 }
 
 /// The closing half kick of particle i (with its new forces): velocity,
-/// energy and the scheme's variable from their half-step values. Returns
-/// whether the energy took the exponential form of [`advance_energy`].
+/// energy and, where the scheme `evolves` one, its variable from their
+/// half-step values. Returns whether the energy took the exponential form of
+/// [`advance_energy`].
 #[inline]
-fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) -> bool {
+fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64, evolves: bool) -> bool {
     for k in 0..D {
         p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
     }
     let (u, limited) = advance_energy(p.thermal_energy_half[i], half * p.heating[i]);
     p.thermal_energy[i] = u;
-    p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+    if evolves {
+        p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+    }
     limited
 }
 
@@ -283,11 +286,14 @@ pub struct Simulation<const D: usize> {
 
 /// What a step changes, saved before it starts so that a failed step changes
 /// nothing. The owned particles' fields that a step may change
-/// ([`crate::particles::FieldInfo::restored`]) are copied into storage kept
-/// between steps; ghosts are not, since every pass builds its own.
+/// ([`crate::particles::FieldInfo::restored`]), but for those the run's
+/// settings never write ([`Simulation::unchanged_fields`]), are copied into
+/// storage kept between steps; ghosts are not, since every pass builds its own.
 #[derive(Default)]
 struct RestorePoint<const D: usize> {
     parts: Particles<D>,
+    /// the fields left out of `parts`, as the step's settings had them
+    unchanged: Vec<&'static str>,
     time: f64,
     steps: u64,
     dt_next: f64,
@@ -942,10 +948,35 @@ impl<const D: usize> Simulation<D> {
         outcome.inspect_err(|_| self.restore())
     }
 
+    /// The owned fields that no step writes with the current settings, so
+    /// that a restore point need not copy them: the potential without
+    /// gravity, the viscosity switch's memory without the switch, the planned
+    /// step length with a global step, and the evolved variable of a scheme
+    /// that has none. Asked at every step, since `config` is public.
+    fn unchanged_fields(&self, out: &mut Vec<&'static str>) {
+        out.clear();
+        if !self.config.gravity.enabled && !self.config.external.is_on() {
+            out.push("potential");
+        }
+        if !self.config.viscosity.time_dependent {
+            out.extend(["switch_div_v", "switch_time"]);
+        }
+        if !self.config.individual_steps {
+            out.push("step_length");
+        }
+        if !self.scheme.evolves() {
+            out.extend(["evolved", "evolved_rate"]);
+        }
+    }
+
     /// Saves what a step changes (see [`RestorePoint`]).
     fn save_restore_point(&mut self) {
+        let mut unchanged = std::mem::take(&mut self.restore_point.unchanged);
+        self.unchanged_fields(&mut unchanged);
         let r = &mut self.restore_point;
-        self.pool.install(|| self.parts.save_into(&mut r.parts));
+        r.unchanged = unchanged;
+        self.pool
+            .install(|| self.parts.save_into(&mut r.parts, &r.unchanged));
         (r.time, r.steps, r.dt_next) = (self.time, self.steps, self.dt_next);
         r.last_volume_report = self.last_volume_report;
         r.scheme_state = self.scheme.state();
@@ -957,7 +988,8 @@ impl<const D: usize> Simulation<D> {
     /// Puts back the state [`Self::save_restore_point`] saved.
     fn restore(&mut self) {
         let r = &mut self.restore_point;
-        self.pool.install(|| self.parts.restore_from(&r.parts));
+        self.pool
+            .install(|| self.parts.restore_from(&r.parts, &r.unchanged));
         (self.time, self.steps, self.dt_next) = (r.time, r.steps, r.dt_next);
         self.last_volume_report = r.last_volume_report;
         self.scheme.set_state(&r.scheme_state);

@@ -82,16 +82,19 @@ fn a_failed_step_restores_the_state_before_it_for_every_scheme() {
 
 /// A step that fails part-way, undone, then taken again, gives the bits of the
 /// same step in a twin that never failed: what a failed step leaves out of its
-/// restore point (the ghosts, the fixed fields, the scratch) cannot matter.
-fn check_retry_matches_a_twin(scheme: SchemeChoice, individual_steps: bool) {
+/// restore point (the ghosts, the fixed fields, the scratch, and the fields the
+/// settings never write, such as the viscosity switch's memory without the
+/// switch) cannot matter.
+fn check_retry_matches_a_twin(scheme: SchemeChoice, individual_steps: bool, switch: bool) {
     let name = scheme.info().name;
     let ic = common::perturbed_lattice::<2>(12, 0.3, 0.4, 0.5, 5);
-    let config = Config {
+    let mut config = Config {
         scheme,
         individual_steps,
         threads: 1,
         ..Config::default()
     };
+    config.viscosity.time_dependent = switch;
     let mut sim = Simulation::<2>::new(ic.clone(), config.clone()).unwrap();
     let mut twin = Simulation::<2>::new(ic, config).unwrap();
     for _ in 0..3 {
@@ -118,7 +121,7 @@ fn check_retry_matches_a_twin(scheme: SchemeChoice, individual_steps: bool) {
     assert_eq!((sim.steps, sim.time), (twin.steps, twin.time), "{name}");
     assert!(
         state(&sim) == state(&twin),
-        "{name} (individual steps: {individual_steps}): the retried run left its twin"
+        "{name} (individual steps: {individual_steps}, switch: {switch}): the retried run left its twin"
     );
 }
 
@@ -126,7 +129,13 @@ fn check_retry_matches_a_twin(scheme: SchemeChoice, individual_steps: bool) {
 fn a_retried_step_gives_the_bits_of_a_run_that_never_failed() {
     for name in ["ssph", "disph", "pa", "volume"] {
         for individual in [false, true] {
-            check_retry_matches_a_twin(SchemeChoice::from_name(name).unwrap(), individual);
+            for switch in [false, true] {
+                check_retry_matches_a_twin(
+                    SchemeChoice::from_name(name).unwrap(),
+                    individual,
+                    switch,
+                );
+            }
         }
     }
 }

@@ -491,9 +491,11 @@ impl Engine {
     /// Restores what `state()` returned (into an engine built with the same
     /// settings). A checkpoint written before a particle field was renamed is
     /// read under the field's old name (`FieldInfo::legacy_name`: "energy",
-    /// "energy_half", "div_v", "velocity_divergence"). A checkpoint that cannot
-    /// be used (an array missing, or of another length than "position") is
-    /// refused, naming it, and leaves the engine as it was.
+    /// "div_v", "velocity_divergence"). Arrays that checkpoints no longer hold
+    /// (the half-step values, which every step sets before it reads them) are
+    /// ignored. A checkpoint that cannot be used (an array missing, or of
+    /// another length than "position") is refused, naming it, and leaves the
+    /// engine as it was.
     fn load_state(&mut self, state: &Bound<'_, PyDict>) -> PyResult<()> {
         let item = |k: &str| -> PyResult<Bound<'_, PyAny>> {
             state

@@ -216,6 +216,13 @@ pub trait Scheme<const D: usize>: Send + Sync {
     fn solves_h(&self) -> bool {
         true
     }
+    /// Whether the scheme has an evolved variable (`parts.evolved`, with
+    /// `evolved_rate`), which the integrator then kicks like U. A scheme that
+    /// answers false never has one written: the integrator leaves those
+    /// fields alone, and a step's restore point does not copy them.
+    fn evolves(&self) -> bool {
+        false
+    }
     /// Per axis, how far past an owned particle the scheme's passes update
     /// particles (beyond their supports), so that other ranks' particles there
     /// must come with all their neighbours ([`crate::ghosts`]). Zero for

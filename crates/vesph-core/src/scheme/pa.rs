@@ -581,6 +581,11 @@ impl<const D: usize> Scheme<D> for PressurePower {
         }
     }
 
+    fn evolves(&self) -> bool {
+        // Z, evolved by (F35) in the evolve mode; the iterate mode keeps the solved Z there
+        true
+    }
+
     fn solves_h(&self) -> bool {
         // known from the first volume pass, which comes before any drift
         !self.number_density_h

@@ -23,6 +23,7 @@ impl<const D: usize> Simulation<D> {
             // h ∝ V^(1/D) with dV/dt = V ∇·v (as inactive particles drift it with
             // individual steps), so that most solves converge at their first h
             let predict = !self.config.smoothing.fixed_h && self.scheme.solves_h();
+            let evolves = self.scheme.evolves();
             let h_growth = dt / D as f64;
             let p = &mut self.parts;
             for i in 0..n {
@@ -40,10 +41,12 @@ impl<const D: usize> Simulation<D> {
                 let uh = p.thermal_energy[i] + half * p.heating[i];
                 p.thermal_energy_half[i] = uh;
                 p.thermal_energy[i] = advance_energy(uh, half * p.heating[i]).0;
-                // the scheme's own variable, kicked and predicted the same way
-                let zh = p.evolved[i] + half * p.evolved_rate[i];
-                p.evolved_half[i] = zh;
-                p.evolved[i] = zh + half * p.evolved_rate[i];
+                if evolves {
+                    // the scheme's own variable, kicked and predicted the same way
+                    let zh = p.evolved[i] + half * p.evolved_rate[i];
+                    p.evolved_half[i] = zh;
+                    p.evolved[i] = zh + half * p.evolved_rate[i];
+                }
             }
         }
         self.steps += 1;
@@ -53,9 +56,9 @@ impl<const D: usize> Simulation<D> {
         self.compute_derivatives(false)?;
         let clock = Instant::now();
         {
-            let p = &mut self.parts;
+            let (p, evolves) = (&mut self.parts, self.scheme.evolves());
             for i in 0..n {
-                self.timings.energy_limited += close_kick(p, i, half) as u64;
+                self.timings.energy_limited += close_kick(p, i, half, evolves) as u64;
             }
         }
         self.scheme.end_step(&mut self.parts);

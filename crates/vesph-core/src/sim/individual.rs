@@ -67,14 +67,17 @@ impl LimiterScratch {
     }
 }
 
-/// The opening half kick of particle i's step: half-step values from the current ones.
+/// The opening half kick of particle i's step: half-step values from the
+/// current ones (the scheme's variable where it `evolves` one).
 #[inline]
-fn open_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64) {
+fn open_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64, evolves: bool) {
     for k in 0..D {
         p.velocity_half[i][k] = p.velocity[i][k] + half * p.acceleration[i][k];
     }
     p.thermal_energy_half[i] = p.thermal_energy[i] + half * p.heating[i];
-    p.evolved_half[i] = p.evolved[i] + half * p.evolved_rate[i];
+    if evolves {
+        p.evolved_half[i] = p.evolved[i] + half * p.evolved_rate[i];
+    }
 }
 
 impl<const D: usize> Simulation<D> {
@@ -173,12 +176,12 @@ impl<const D: usize> Simulation<D> {
         let clock = Instant::now();
         {
             // every particle opens its first step of the cycle at tick 0
-            let p = &mut self.parts;
+            let (p, evolves) = (&mut self.parts, self.scheme.evolves());
             for i in 0..n {
                 let len = step_ticks(p.step_length[i], tick, 0);
                 p.step_begin[i] = 0;
                 p.step_end[i] = len;
-                open_kick(p, i, 0.5 * len as f64 * tick);
+                open_kick(p, i, 0.5 * len as f64 * tick, evolves);
             }
         }
         self.steps += 1;
@@ -234,7 +237,7 @@ impl<const D: usize> Simulation<D> {
     /// drift V and h with their velocity divergence.
     fn drift_and_predict(&mut self, now: u64, next: u64, tick: f64) {
         let dt = (next - now) as f64 * tick;
-        let p = &mut self.parts;
+        let (p, evolves) = (&mut self.parts, self.scheme.evolves());
         let inv_dim = 1.0 / D as f64;
         for i in 0..p.n_owned {
             let (begin, end) = (p.step_begin[i], p.step_end[i]);
@@ -247,7 +250,9 @@ impl<const D: usize> Simulation<D> {
             self.sim_box.wrap(&mut p.position[i]);
             p.thermal_energy[i] =
                 advance_energy(p.thermal_energy_half[i], since_mid * p.heating[i]).0;
-            p.evolved[i] = p.evolved_half[i] + since_mid * p.evolved_rate[i];
+            if evolves {
+                p.evolved[i] = p.evolved_half[i] + since_mid * p.evolved_rate[i];
+            }
             if end != next {
                 let growth = (p.div_v_volume[i] * dt).exp();
                 p.volume[i] *= growth;
@@ -258,11 +263,11 @@ impl<const D: usize> Simulation<D> {
 
     /// The closing half kick of every active particle (with its new forces).
     fn close_active(&mut self, tick: f64) {
-        let p = &mut self.parts;
+        let (p, evolves) = (&mut self.parts, self.scheme.evolves());
         for &i in &self.active {
             let i = i as usize;
             let half = 0.5 * (p.step_end[i] - p.step_begin[i]) as f64 * tick;
-            self.timings.energy_limited += close_kick(p, i, half) as u64;
+            self.timings.energy_limited += close_kick(p, i, half, evolves) as u64;
         }
     }
 
@@ -283,7 +288,7 @@ impl<const D: usize> Simulation<D> {
                 .extend((0..n).map(|i| (p.step_end[i] - p.step_begin[i]) as f64 * tick));
             self.run_limiter();
         }
-        let limiter = self.config.limiter;
+        let (limiter, evolves) = (self.config.limiter, self.scheme.evolves());
         let p = &mut self.parts;
         for (k, &i) in self.active.iter().enumerate() {
             let i = i as usize;
@@ -301,7 +306,7 @@ impl<const D: usize> Simulation<D> {
             let len = step_ticks(want, tick, now);
             p.step_begin[i] = now;
             p.step_end[i] = now + len;
-            open_kick(p, i, 0.5 * len as f64 * tick);
+            open_kick(p, i, 0.5 * len as f64 * tick, evolves);
         }
         if limiter {
             for i in 0..n {
@@ -320,7 +325,9 @@ impl<const D: usize> Simulation<D> {
                         p.velocity_half[i][c] += shift * p.acceleration[i][c];
                     }
                     p.thermal_energy_half[i] += shift * p.heating[i];
-                    p.evolved_half[i] += shift * p.evolved_rate[i];
+                    if evolves {
+                        p.evolved_half[i] += shift * p.evolved_rate[i];
+                    }
                     p.step_end[i] = end;
                     self.timings.wakeups += 1;
                 }

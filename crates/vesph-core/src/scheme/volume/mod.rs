@@ -268,6 +268,11 @@ impl<const D: usize> Scheme<D> for VolumeScheme {
         std::array::from_fn(|k| self.depth[k])
     }
 
+    fn evolves(&self) -> bool {
+        // V, drifted by (F38) as the solve's warm start
+        true
+    }
+
     fn solves_h(&self) -> bool {
         false
     }
