@@ -128,6 +128,8 @@ pub trait FieldStorage<const D: usize>: Sized {
     fn view(&self) -> FieldRef<'_, D>;
     /// The values of `column`, or the column back when it holds another type.
     fn take(column: Column<D>) -> std::result::Result<Self, Column<D>>;
+    /// The values as a column.
+    fn into_column(self) -> Column<D>;
 }
 
 /// Implements [`FieldStorage`] for `Vec<$t>` as the variant `$kind`.
@@ -143,6 +145,9 @@ macro_rules! field_storage {
                     Column::$kind(v) => Ok(v),
                     other => Err(other),
                 }
+            }
+            fn into_column(self) -> Column<D> {
+                Column::$kind(self)
             }
         }
     };
@@ -234,9 +239,22 @@ macro_rules! particle_fields {
         pub struct Particles<const D: usize> {
             /// number of owned (non-ghost) particles
             pub n_owned: usize,
+            /// the owned fields that this run's settings never use, held empty
+            /// ([`Self::set_dormant`])
+            pub dormant: Dormant,
             $( $(#[$sm])* pub $sf: Vec<$st>, )*
             $( $(#[$cm])* pub $cf: Vec<$ct>, )*
             $( $(#[$om])* pub $of: Vec<$ot>, )*
+        }
+
+        /// Per owned field, whether it is dormant: a field the run's settings
+        /// never read or write (the potential without gravity, say), held as
+        /// an empty array so that it costs no memory, and read as its initial
+        /// value ([`Particles::column`]). Permutation, migration and the
+        /// restore point pass it by.
+        #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+        pub struct Dormant {
+            $( #[doc = concat!("whether `", stringify!($of), "` is dormant")] pub $of: bool, )*
         }
 
         impl<const D: usize> Particles<D> {
@@ -268,10 +286,42 @@ macro_rules! particle_fields {
                 $( self.$cf.reserve_exact(len + room - self.$cf.len()); )*
             }
 
+            /// Makes the fields of `dormant` dormant (their arrays dropped)
+            /// and the others live (an array that was dormant comes back at
+            /// its initial value, which is what it read as). Call with no
+            /// ghosts present; nothing is done when the set is unchanged.
+            pub fn set_dormant(&mut self, dormant: Dormant) {
+                if dormant == self.dormant {
+                    return;
+                }
+                let n = self.n_owned;
+                $(
+                    if dormant.$of && !self.dormant.$of {
+                        self.$of = Vec::new();
+                    } else if !dormant.$of && self.dormant.$of {
+                        self.$of = vec![$oi; n];
+                    }
+                )*
+                self.dormant = dormant;
+            }
+
+            /// The owned entries of the field called `name`, a dormant one as
+            /// its initial value (see [`Self::FIELDS`]).
+            pub fn column(&self, name: &str) -> Option<Column<D>> {
+                let n = self.n_owned;
+                match name {
+                    $( stringify!($of) if self.dormant.$of => {
+                        Some(<Vec<$ot> as FieldStorage<D>>::into_column(vec![$oi; n]))
+                    } )*
+                    _ => self.field(name).map(|f| f.to_column(n)),
+                }
+            }
+
             /// `n` owned particles, every field at its initial value.
             pub fn with_len(n: usize) -> Self {
                 Particles {
                     n_owned: n,
+                    dormant: Dormant::default(),
                     $( $sf: vec![$si; n], )*
                     $( $cf: vec![$ci; n], )*
                     $( $of: vec![$oi; n], )*
@@ -288,50 +338,49 @@ macro_rules! particle_fields {
                 }
             }
 
-            /// Saves into `saved` the owned entries of every field a step may
-            /// change ([`FieldInfo::restored`]) but those named in `unchanged`
-            /// (fields the run's settings never write, such as the potential
-            /// without gravity): a step's restore point. It reuses `saved`'s
+            /// Saves into `saved` the owned entries of every live field a
+            /// step may change ([`FieldInfo::restored`]; dormant fields are
+            /// never written): a step's restore point. It reuses `saved`'s
             /// storage (no allocation once it has held as many entries), and
             /// copies the fields side by side on the current thread pool once
             /// the storage suffices (allocating from several threads at once
             /// would spread the arrays over the allocator's per-thread
             /// arenas). Ghosts are not saved: every pass that reads them
             /// builds them first.
-            pub fn save_into(&self, saved: &mut Self, unchanged: &[&str]) {
+            pub fn save_into(&self, saved: &mut Self) {
                 let n = self.n_owned;
                 saved.n_owned = n;
-                let kept = |name: &str| !unchanged.contains(&name);
+                saved.dormant = self.dormant;
                 let fits = true
                     $( && (!restored!($($($so)*)?) || saved.$sf.capacity() >= n) )*
                     $( && (!restored!($($($co)*)?) || saved.$cf.capacity() >= n) )*
-                    $( && (!restored!($($($oo)*)?) || !kept(stringify!($of)) || saved.$of.capacity() >= n) )*;
-                $( if !kept(stringify!($of)) { saved.$of = Vec::new(); } )*
+                    $( && (!restored!($($($oo)*)?) || self.dormant.$of || saved.$of.capacity() >= n) )*;
+                $( if self.dormant.$of { saved.$of = Vec::new(); } )*
                 if !fits {
                     $( if restored!($($($so)*)?) { save_owned(&mut saved.$sf, &self.$sf, n); } )*
                     $( if restored!($($($co)*)?) { save_owned(&mut saved.$cf, &self.$cf, n); } )*
-                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { save_owned(&mut saved.$of, &self.$of, n); } )*
+                    $( if restored!($($($oo)*)?) && !self.dormant.$of { save_owned(&mut saved.$of, &self.$of, n); } )*
                     return;
                 }
                 rayon::scope(|s| {
                     $( if restored!($($($so)*)?) { s.spawn(|_| save_owned(&mut saved.$sf, &self.$sf, n)); } )*
                     $( if restored!($($($co)*)?) { s.spawn(|_| save_owned(&mut saved.$cf, &self.$cf, n)); } )*
-                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { s.spawn(|_| save_owned(&mut saved.$of, &self.$of, n)); } )*
+                    $( if restored!($($($oo)*)?) && !self.dormant.$of { s.spawn(|_| save_owned(&mut saved.$of, &self.$of, n)); } )*
                 });
             }
 
-            /// Puts back what [`Self::save_into`] saved with the same
-            /// `unchanged`, and drops the ghosts (the next pass builds them
-            /// again). The owned particles must be the ones saved: a step
-            /// never adds, removes or reorders them.
-            pub fn restore_from(&mut self, saved: &Self, unchanged: &[&str]) {
+            /// Puts back what [`Self::save_into`] saved, and drops the ghosts
+            /// (the next pass builds them again). The owned particles and
+            /// the dormant set must be the ones saved: a step never adds,
+            /// removes or reorders particles, nor wakes a field.
+            pub fn restore_from(&mut self, saved: &Self) {
                 assert_eq!(self.n_owned, saved.n_owned, "a step changed the owned particles");
+                assert_eq!(self.dormant, saved.dormant, "a step changed the dormant fields");
                 self.truncate_ghosts();
-                let kept = |name: &str| !unchanged.contains(&name);
                 rayon::scope(|s| {
                     $( if restored!($($($so)*)?) { s.spawn(|_| self.$sf.copy_from_slice(&saved.$sf)); } )*
                     $( if restored!($($($co)*)?) { s.spawn(|_| self.$cf.copy_from_slice(&saved.$cf)); } )*
-                    $( if restored!($($($oo)*)?) && kept(stringify!($of)) { s.spawn(|_| self.$of.copy_from_slice(&saved.$of)); } )*
+                    $( if restored!($($($oo)*)?) && !self.dormant.$of { s.spawn(|_| self.$of.copy_from_slice(&saved.$of)); } )*
                 });
             }
 
@@ -362,10 +411,11 @@ macro_rules! particle_fields {
             }};
         }
 
-        /// Runs `$body` with `$v` bound to each field that only owned particles have.
+        /// Runs `$body` with `$v` bound to each live (not dormant) field that
+        /// only owned particles have.
         macro_rules! for_each_owned_field {
             ($d p:expr, $d v:ident => $d body:expr) => {{
-                $( {
+                $( if !$d p.dormant.$of {
                     let $d v = &mut $d p.$of;
                     $d body;
                 } )*
@@ -770,6 +820,18 @@ mod tests {
             .collect()
     }
 
+    /// Three owned particles with distinct values in the fields from_state sets.
+    fn three_particles() -> Particles<2> {
+        Particles::<2>::from_state(
+            vec![[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]],
+            vec![[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]],
+            vec![1.0, 2.0, 3.0],
+            vec![4.0, 5.0, 6.0],
+            vec![0.1, 0.2, 0.3],
+            vec![7, 8, 9],
+        )
+    }
+
     #[test]
     fn the_field_table_names_every_field_once_with_its_type() {
         let fields = Particles::<2>::FIELDS;
@@ -792,14 +854,7 @@ mod tests {
 
     #[test]
     fn a_checkpoint_restores_every_field_and_refuses_a_wrong_length_naming_it() {
-        let mut p = Particles::<2>::from_state(
-            vec![[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]],
-            vec![[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]],
-            vec![1.0, 2.0, 3.0],
-            vec![4.0, 5.0, 6.0],
-            vec![0.1, 0.2, 0.3],
-            vec![7, 8, 9],
-        );
+        let mut p = three_particles();
         p.neighbours = vec![10, 11, 12];
         p.step_end = vec![1, 2, 3];
         let q = Particles::from_columns(columns(&p)).unwrap();
@@ -826,5 +881,41 @@ mod tests {
         let mut c = columns(&p);
         c[3].1 = Column::Id(vec![0; 3]);
         assert!(Particles::from_columns(c).is_err());
+    }
+
+    #[test]
+    fn a_dormant_field_holds_nothing_reads_as_its_initial_value_and_travels_with_no_one() {
+        let mut p = three_particles();
+        p.potential = vec![-1.0, -2.0, -3.0];
+        p.heating = vec![1.5, 2.5, 3.5];
+        p.set_dormant(Dormant {
+            potential: true,
+            ..Dormant::default()
+        });
+        assert!(p.potential.is_empty() && p.potential.capacity() == 0);
+        assert_eq!(p.column("potential"), Some(Column::Scalar(vec![0.0; 3])));
+        // permutation, migration and the restore point pass it by
+        p.permute(&[2, 0, 1]);
+        assert_eq!(p.heating, vec![3.5, 1.5, 2.5]);
+        let mut words = Vec::new();
+        p.pack_owned(0, &mut words);
+        let mut q = Particles::<2>::with_len(0);
+        q.set_dormant(p.dormant);
+        assert_eq!(q.push_owned(&words), words.len());
+        assert_eq!(
+            (q.n_owned, q.heating.clone(), q.id.clone()),
+            (1, vec![3.5], vec![9])
+        );
+        assert!(q.potential.is_empty());
+        let mut saved = Particles::default();
+        p.save_into(&mut saved);
+        p.heating[1] = 0.0;
+        p.restore_from(&saved);
+        assert_eq!(p.heating, vec![3.5, 1.5, 2.5]);
+        p.retain_owned(&[true, false, true]);
+        assert_eq!((p.n_owned, p.heating.clone()), (2, vec![3.5, 2.5]));
+        // woken, it starts at its initial value, as it read while dormant
+        p.set_dormant(Dormant::default());
+        assert_eq!(p.potential, vec![0.0; 2]);
     }
 }

@@ -33,7 +33,7 @@ use crate::geometry::SimBox;
 use crate::ghosts::GhostLayer;
 use crate::gravity::{ExternalKind, ExternalPotential, GravitySettings, Opening, Tree};
 use crate::kernel::{Kernel, KernelKind};
-use crate::particles::{Column, Particles};
+use crate::particles::{Column, Dormant, Particles};
 use crate::scheme::{Scheme, SchemeChoice, VolumePass, VolumeReport};
 use crate::settings::Settings;
 use crate::sfc;
@@ -285,15 +285,13 @@ pub struct Simulation<const D: usize> {
 }
 
 /// What a step changes, saved before it starts so that a failed step changes
-/// nothing. The owned particles' fields that a step may change
-/// ([`crate::particles::FieldInfo::restored`]), but for those the run's
-/// settings never write ([`Simulation::unchanged_fields`]), are copied into
-/// storage kept between steps; ghosts are not, since every pass builds its own.
+/// nothing. The owned particles' live fields that a step may change
+/// ([`crate::particles::FieldInfo::restored`]; see [`Simulation::dormant_fields`]
+/// for those the settings never use) are copied into storage kept between
+/// steps; ghosts are not, since every pass builds its own.
 #[derive(Default)]
 struct RestorePoint<const D: usize> {
     parts: Particles<D>,
-    /// the fields left out of `parts`, as the step's settings had them
-    unchanged: Vec<&'static str>,
     time: f64,
     steps: u64,
     dt_next: f64,
@@ -412,6 +410,7 @@ impl<const D: usize> Simulation<D> {
         // yet to tell a shock from a smooth flow
         let alpha = sim.config.viscosity.alpha;
         sim.parts.viscosity_alpha[..n].fill(alpha);
+        sim.settle_fields();
         sim.activate_all();
         sim.compute_derivatives(false)
             .map_err(|e| e.context("initial conditions"))?;
@@ -449,6 +448,7 @@ impl<const D: usize> Simulation<D> {
             )));
         }
         self.parts = parts;
+        self.settle_fields();
         self.time = time;
         self.steps = steps;
         self.dt_next = dt_next;
@@ -938,6 +938,7 @@ impl<const D: usize> Simulation<D> {
                 self.steps
             )));
         }
+        self.settle_fields();
         self.maybe_resort();
         self.save_restore_point();
         let outcome = if self.config.individual_steps {
@@ -948,35 +949,42 @@ impl<const D: usize> Simulation<D> {
         outcome.inspect_err(|_| self.restore())
     }
 
-    /// The owned fields that no step writes with the current settings, so
-    /// that a restore point need not copy them: the potential without
-    /// gravity, the viscosity switch's memory without the switch, the planned
-    /// step length with a global step, and the evolved variable of a scheme
-    /// that has none. Asked at every step, since `config` is public.
-    fn unchanged_fields(&self, out: &mut Vec<&'static str>) {
-        out.clear();
-        if !self.config.gravity.enabled && !self.config.external.is_on() {
-            out.push("potential");
+    /// The owned fields that no pass reads or writes with the current
+    /// settings, held empty ([`Particles::set_dormant`]): the potential
+    /// without gravity or an external potential, the viscosity switch's
+    /// memory without the switch, the planned steps and their ticks with a
+    /// global step, and the evolved variable of a scheme that has none.
+    fn dormant_fields(&self) -> Dormant {
+        let no_potential = !self.config.gravity.enabled && !self.config.external.is_on();
+        let no_switch = !self.config.viscosity.time_dependent;
+        let global = !self.config.individual_steps;
+        let no_evolved = !self.scheme.evolves();
+        Dormant {
+            potential: no_potential,
+            switch_div_v: no_switch,
+            switch_time: no_switch,
+            step_length: global,
+            step_begin: global,
+            step_end: global,
+            evolved: no_evolved,
+            evolved_half: no_evolved,
+            evolved_rate: no_evolved,
+            ..Dormant::default()
         }
-        if !self.config.viscosity.time_dependent {
-            out.extend(["switch_div_v", "switch_time"]);
-        }
-        if !self.config.individual_steps {
-            out.push("step_length");
-        }
-        if !self.scheme.evolves() {
-            out.extend(["evolved", "evolved_rate"]);
-        }
+    }
+
+    /// Makes the fields the settings do not use dormant, and wakes those
+    /// they use: at the start, after a checkpoint is read, and before every
+    /// step (`config` is public, and may have changed).
+    fn settle_fields(&mut self) {
+        let dormant = self.dormant_fields();
+        self.parts.set_dormant(dormant);
     }
 
     /// Saves what a step changes (see [`RestorePoint`]).
     fn save_restore_point(&mut self) {
-        let mut unchanged = std::mem::take(&mut self.restore_point.unchanged);
-        self.unchanged_fields(&mut unchanged);
         let r = &mut self.restore_point;
-        r.unchanged = unchanged;
-        self.pool
-            .install(|| self.parts.save_into(&mut r.parts, &r.unchanged));
+        self.pool.install(|| self.parts.save_into(&mut r.parts));
         (r.time, r.steps, r.dt_next) = (self.time, self.steps, self.dt_next);
         r.last_volume_report = self.last_volume_report;
         r.scheme_state = self.scheme.state();
@@ -988,8 +996,7 @@ impl<const D: usize> Simulation<D> {
     /// Puts back the state [`Self::save_restore_point`] saved.
     fn restore(&mut self) {
         let r = &mut self.restore_point;
-        self.pool
-            .install(|| self.parts.restore_from(&r.parts, &r.unchanged));
+        self.pool.install(|| self.parts.restore_from(&r.parts));
         (self.time, self.steps, self.dt_next) = (r.time, r.steps, r.dt_next);
         self.last_volume_report = r.last_volume_report;
         self.scheme.set_state(&r.scheme_state);
@@ -1067,8 +1074,12 @@ impl<const D: usize> Simulation<D> {
                 } else {
                     0.0
                 };
-                let e_pot =
-                    m * crate::gravity::potential_energy_weight(p.potential[i], phi_external);
+                // no potential at all where the field is dormant
+                let e_pot = if p.dormant.potential {
+                    0.0
+                } else {
+                    m * crate::gravity::potential_energy_weight(p.potential[i], phi_external)
+                };
                 let mut t = [m, 0.0, p.thermal_energy[i], 0.0, 0.0, 0.0, e_pot];
                 let mut v2 = 0.0;
                 for k in 0..D {

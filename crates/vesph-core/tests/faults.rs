@@ -2,7 +2,7 @@
 
 mod common;
 
-use vesph_core::particles::{FieldRef, Particles};
+use vesph_core::particles::{Column, Particles};
 use vesph_core::scheme::SchemeChoice;
 use vesph_core::sim::{Config, Simulation};
 
@@ -11,17 +11,16 @@ use vesph_core::sim::{Config, Simulation};
 /// (`FieldInfo::restored`), and the fixed ones it must not have changed.
 fn state(sim: &Simulation<2>) -> Vec<u64> {
     let p = &sim.parts;
-    let n = p.n_owned;
     let mut bits = Vec::new();
     for f in Particles::<2>::FIELDS
         .iter()
         .filter(|f| f.restored || f.checkpointed)
     {
-        match p.field(f.name).unwrap() {
-            FieldRef::Scalar(v) => bits.extend(v[..n].iter().map(|x| x.to_bits())),
-            FieldRef::Vector(v) => bits.extend(v[..n].iter().flatten().map(|x| x.to_bits())),
-            FieldRef::Id(v) => bits.extend(&v[..n]),
-            FieldRef::Count(v) => bits.extend(v[..n].iter().map(|&c| c as u64)),
+        match p.column(f.name).unwrap() {
+            Column::Scalar(v) => bits.extend(v.iter().map(|x| x.to_bits())),
+            Column::Vector(v) => bits.extend(v.iter().flatten().map(|x| x.to_bits())),
+            Column::Id(v) => bits.extend(&v),
+            Column::Count(v) => bits.extend(v.iter().map(|&c| c as u64)),
         }
     }
     bits

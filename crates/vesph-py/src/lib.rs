@@ -10,7 +10,7 @@ use pyo3::types::{PyBool, PyDict, PyString};
 use vesph_core::error::{Error, ErrorKind};
 use vesph_core::geometry::SimBox;
 use vesph_core::kernel::{Kernel, KernelKind};
-use vesph_core::particles::{Column, FieldInfo, FieldRef, FieldType, Particles};
+use vesph_core::particles::{Column, FieldInfo, FieldType, Particles};
 use vesph_core::scheme::{Power, SCHEMES};
 use vesph_core::settings::{Default as KeyDefault, Key, Rule, Settings, Value, AUTO};
 use vesph_core::sim::{scheme_own, Config, InitialState, Simulation};
@@ -470,11 +470,12 @@ impl Engine {
             let p = &s.parts;
             let n = p.n_owned;
             for f in checkpoint_fields(p) {
-                let array = match p.field(f.name) {
-                    Some(FieldRef::Scalar(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
-                    Some(FieldRef::Vector(v)) => flatten(&v[..n]).into_pyarray(py).reshape([n, dim])?.into_any(),
-                    Some(FieldRef::Id(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
-                    Some(FieldRef::Count(v)) => PyArray1::from_slice(py, &v[..n]).into_any(),
+                // a dormant field (one the settings never use) reads as its initial value
+                let array = match p.column(f.name) {
+                    Some(Column::Scalar(v)) => v.into_pyarray(py).into_any(),
+                    Some(Column::Vector(v)) => flatten(&v).into_pyarray(py).reshape([n, dim])?.into_any(),
+                    Some(Column::Id(v)) => v.into_pyarray(py).into_any(),
+                    Some(Column::Count(v)) => v.into_pyarray(py).into_any(),
                     None => unreachable!("every field of the table has an array"),
                 };
                 d.set_item(f.name, array)?;
