@@ -43,8 +43,6 @@ pub struct SparseRows {
     offsets: Vec<usize>,
     columns: Vec<u32>,
     values: Vec<f64>,
-    /// ∂W(r, h_i)/∂r / r × the pair separation, kept per entry for div v and curl v
-    gradients: Vec<f64>,
     diagonal: Vec<f64>,
     /// n_i = Σ_j W(r_ij, h_i), self included: the number density at h_i
     pub number_density: Vec<f64>,
@@ -133,11 +131,9 @@ impl SparseRows {
             }
             self.columns.resize(total, 0);
             self.values.resize(total, 0.0);
-            self.gradients.resize(total, 0.0);
-            let (cols, vals, grads, dens) = (
+            let (cols, vals, dens) = (
                 Shared(self.columns.as_mut_ptr()),
                 Shared(self.values.as_mut_ptr()),
-                Shared(self.gradients.as_mut_ptr()),
                 Shared(self.number_density.as_mut_ptr()),
             );
             let offsets = &self.offsets;
@@ -147,7 +143,7 @@ impl SparseRows {
                 .zip(self.counts.par_iter_mut())
                 .enumerate()
                 .for_each(|(r, (diag, count))| {
-                    let (cols, vals, grads, dens) = (cols, vals, grads, dens);
+                    let (cols, vals, dens) = (cols, vals, dens);
                     let i = entry(r);
                     let (mut at, end) = (offsets[r], offsets[r + 1]);
                     let hi = p.h[i];
@@ -160,15 +156,13 @@ impl SparseRows {
                             return;
                         }
                         let dist = r2.sqrt();
-                        let (wi, dwi) = k.w_dw(dist, hi);
+                        let wi = k.w(dist, hi);
                         let a = 0.5 * (wi + k.w(dist, p.h[j]));
-                        let g = if dist > 0.0 { dwi / dist } else { 0.0 };
                         n_i += wi;
                         // SAFETY: row r owns entries offsets[r]..offsets[r+1], and at < end
                         unsafe {
                             *cols.0.add(at) = j as u32;
                             *vals.0.add(at) = a;
-                            *grads.0.add(at) = g;
                         }
                         at += 1;
                     });
@@ -206,6 +200,9 @@ impl SparseRows {
 
     /// For owned `i`: (div v, |curl v|, neighbour count) with weights V_j:
     /// (∇·v)_i = -Σ_j V_j v_ij·∇_i W(h_i)   (formulations.md (F6), notes [18], with Z = V, y = 1).
+    /// The kernel's slope is evaluated again here from the row's neighbours
+    /// rather than kept per entry from the build: that would cost 8 B per
+    /// entry, about a third of the volume scheme's memory.
     pub fn divergence_curl<const D: usize>(
         &self,
         pass: &VolumePass<'_, D>,
@@ -225,7 +222,13 @@ impl SparseRows {
                 continue;
             }
             count += 1;
-            let g = volume_of(j) * self.gradients[e];
+            let dist = dot(&d, &d).sqrt();
+            let slope = if dist > 0.0 {
+                pass.kernel.w_dw(dist, p.h[i]).1 / dist
+            } else {
+                0.0
+            };
+            let g = volume_of(j) * slope;
             let vij = sub(&vi, &p.velocity[j]);
             div -= g * dot(&vij, &d);
             let c = cross(&vij, &d);
