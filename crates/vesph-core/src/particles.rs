@@ -474,20 +474,22 @@ particle_fields! {
         /// formulations.md (F20)); for `pa` with h from the number density and
         /// the Lagrangian law, ψ_i of (F50); 1 where the law uses none
         grad_h: f64 = 1.0;
-        /// (div v)_i estimated with the weights Z by the smoothing pass (notes
-        /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]
-        balsara_div_v: f64 = 0.0, [was "div_v"];
-        /// |curl v|_i estimated with the weights Z, for the Balsara switch
-        curl_v: f64 = 0.0;
         /// Balsara (1995) switch in [0, 1]
         balsara: f64 = 1.0;
         /// the particle's viscosity strength α_i: constant, or evolved by the
         /// Cullen & Dehnen (2010) switch (`crate::viscosity`)
         viscosity_alpha: f64 = 1.0;
-        /// neighbour count inside the particle's own support
-        neighbours: u32 = 0;
     }
     owned {
+        // what the volume pass measures of a particle for itself (no
+        // neighbour reads them, so ghosts do not carry them)
+        /// (div v)_i estimated with the weights Z by the smoothing pass (notes
+        /// [18]), for the Balsara switch only; compare [`Self::div_v_volume`]
+        balsara_div_v: f64 = 0.0, [was "div_v"];
+        /// |curl v|_i estimated with the weights Z, for the Balsara switch
+        curl_v: f64 = 0.0;
+        /// neighbour count inside the particle's own support
+        neighbours: u32 = 0;
         // the integrator's state
         /// acceleration dv/dt
         acceleration: Vector<D> = [0.0; D];
@@ -849,7 +851,7 @@ mod tests {
         assert_eq!(fields[0].name, "position");
         assert_eq!(fields.iter().filter(|f| f.checkpointed).count(), 28);
         let copied = fields.iter().filter(|f| f.scope == FieldScope::Copied);
-        assert_eq!(copied.count(), 18);
+        assert_eq!(copied.count(), 15);
     }
 
     #[test]
