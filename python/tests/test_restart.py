@@ -46,8 +46,8 @@ def assert_same_snapshots(a: Path, b: Path):
             assert x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k]), (name, k)
 
 
-def kill_after_first_checkpoint(out: Path, scheme: str, sig=signal.SIGKILL):
-    p = subprocess.Popen([sys.executable, "-m", "vesph.cli", *ARGS, "--scheme", scheme, "--out", str(out)],
+def kill_after_first_checkpoint(out: Path, scheme: str, sig=signal.SIGKILL, extra=()):
+    p = subprocess.Popen([sys.executable, "-m", "vesph.cli", *ARGS, *extra, "--scheme", scheme, "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and not list((out / "checkpoints").glob("checkpoint_*.hdf5")):
@@ -57,16 +57,22 @@ def kill_after_first_checkpoint(out: Path, scheme: str, sig=signal.SIGKILL):
     return p
 
 
-@pytest.mark.parametrize("scheme", ["disph", "pa", "volume"])
-def test_sigkill_then_resume_gives_bitwise_identical_snapshots(scheme, tmp_path):
+#: individual steps and the viscosity switch: the fields only they use (the planned steps, the
+#: switch's memory) must come back from the checkpoint too
+INDIVIDUAL_SWITCHED = ("--set", "time.individual_steps=true", "--set", "viscosity.time_dependent=true")
+
+
+@pytest.mark.parametrize("scheme, extra", [("disph", ()), ("pa", ()), ("volume", ()),
+                                           ("disph", INDIVIDUAL_SWITCHED)])
+def test_sigkill_then_resume_gives_bitwise_identical_snapshots(scheme, extra, tmp_path):
     whole = tmp_path / "whole"
-    r = vesph(*ARGS, "--scheme", scheme, "--out", str(whole))
+    r = vesph(*ARGS, *extra, "--scheme", scheme, "--out", str(whole))
     assert r.returncode == 0, r.stderr
     cut = tmp_path / "cut"
-    p = kill_after_first_checkpoint(cut, scheme)
+    p = kill_after_first_checkpoint(cut, scheme, extra=extra)
     assert p.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     assert len(list(cut.glob("snapshot_*.hdf5"))) < 9
-    r = vesph(*ARGS, "--scheme", scheme, "--out", str(cut), "--resume", str(cut))
+    r = vesph(*ARGS, *extra, "--scheme", scheme, "--out", str(cut), "--resume", str(cut))
     assert r.returncode == 0, r.stderr
     assert_same_snapshots(whole, cut)
     # the step log has each step once
