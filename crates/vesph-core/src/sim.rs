@@ -29,7 +29,7 @@ use crate::domain::Domain;
 use crate::eos::{EosChoice, EquationOfState};
 use crate::error::{Error, ErrorKind, Result};
 use crate::force;
-use crate::geometry::SimBox;
+use crate::geometry::{SimBox, Vector};
 use crate::ghosts::GhostLayer;
 use crate::gravity::{ExternalKind, ExternalPotential, GravitySettings, Opening, Tree};
 use crate::kernel::{Kernel, KernelKind};
@@ -61,18 +61,25 @@ pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
 }
 
 /// The closing half kick of particle i (with its new forces): velocity,
-/// energy and, where the scheme `evolves` one, its variable from their
-/// half-step values. Returns whether the energy took the exponential form of
-/// [`advance_energy`].
+/// energy and, where the scheme has one (`evolved_half` is `Some`), its
+/// variable from their half-step values. Returns whether the energy took the
+/// exponential form of [`advance_energy`].
 #[inline]
-fn close_kick<const D: usize>(p: &mut Particles<D>, i: usize, half: f64, evolves: bool) -> bool {
+fn close_kick<const D: usize>(
+    p: &mut Particles<D>,
+    i: usize,
+    half: f64,
+    velocity_half: &Vector<D>,
+    thermal_energy_half: f64,
+    evolved_half: Option<f64>,
+) -> bool {
     for k in 0..D {
-        p.velocity[i][k] = p.velocity_half[i][k] + half * p.acceleration[i][k];
+        p.velocity[i][k] = velocity_half[k] + half * p.acceleration[i][k];
     }
-    let (u, limited) = advance_energy(p.thermal_energy_half[i], half * p.heating[i]);
+    let (u, limited) = advance_energy(thermal_energy_half, half * p.heating[i]);
     p.thermal_energy[i] = u;
-    if evolves {
-        p.evolved[i] = p.evolved_half[i] + half * p.evolved_rate[i];
+    if let Some(zh) = evolved_half {
+        p.evolved[i] = zh + half * p.evolved_rate[i];
     }
     limited
 }
@@ -952,14 +959,19 @@ impl<const D: usize> Simulation<D> {
     /// The owned fields that no pass reads or writes with the current
     /// settings, held empty ([`Particles::set_dormant`]): the potential
     /// without gravity or an external potential, the viscosity switch's
-    /// memory without the switch, the planned steps and their ticks with a
-    /// global step, and the evolved variable of a scheme that has none.
+    /// memory without the switch, the planned steps, their ticks and the
+    /// half-step values with a global step, and the evolved variable of a
+    /// scheme that has none.
     fn dormant_fields(&self) -> Dormant {
         let no_potential = !self.config.gravity.enabled && !self.config.external.is_on();
         let no_switch = !self.config.viscosity.time_dependent;
         let global = !self.config.individual_steps;
         let no_evolved = !self.scheme.evolves();
+        // a global step takes its half-step values from the restore point
+        // (`global_step`), so only individual steps keep them
         Dormant {
+            velocity_half: global,
+            thermal_energy_half: global,
             potential: no_potential,
             switch_div_v: no_switch,
             switch_time: no_switch,
@@ -967,7 +979,7 @@ impl<const D: usize> Simulation<D> {
             step_begin: global,
             step_end: global,
             evolved: no_evolved,
-            evolved_half: no_evolved,
+            evolved_half: no_evolved || global,
             evolved_rate: no_evolved,
             ..Dormant::default()
         }

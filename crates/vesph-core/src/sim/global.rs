@@ -4,12 +4,17 @@
 //! The step is the kick-drift-kick leapfrog: a half kick to the half-step
 //! velocity, energy and scheme variable, a drift of the positions, a
 //! prediction of the full-step values for the force pass, then the closing
-//! half kick with the new forces.
+//! half kick with the new forces. The half-step values are not kept: the
+//! closing kick evaluates them again, with the same expression, from the
+//! step's restore point (the state at its start), which every step saves.
+
+use crate::geometry::Vector;
 
 use std::time::Instant;
 
 use super::{advance_energy, close_kick, Simulation};
 use crate::error::Result;
+use crate::particles::Particles;
 
 impl<const D: usize> Simulation<D> {
     /// One kick-drift-kick step of `dt` for every particle; returns `dt`.
@@ -30,21 +35,16 @@ impl<const D: usize> Simulation<D> {
                 if predict {
                     p.h[i] *= (h_growth * p.div_v_volume[i]).exp();
                 }
+                let (vh, uh, zh) = half_step(p, i, half, evolves);
                 for k in 0..D {
                     // kick (half), drift, then predict the full-step velocity
-                    let vh = p.velocity[i][k] + half * p.acceleration[i][k];
-                    p.velocity_half[i][k] = vh;
-                    p.position[i][k] += dt * vh;
-                    p.velocity[i][k] = vh + half * p.acceleration[i][k];
+                    p.position[i][k] += dt * vh[k];
+                    p.velocity[i][k] = vh[k] + half * p.acceleration[i][k];
                 }
                 self.sim_box.wrap(&mut p.position[i]);
-                let uh = p.thermal_energy[i] + half * p.heating[i];
-                p.thermal_energy_half[i] = uh;
                 p.thermal_energy[i] = advance_energy(uh, half * p.heating[i]).0;
-                if evolves {
+                if let Some(zh) = zh {
                     // the scheme's own variable, kicked and predicted the same way
-                    let zh = p.evolved[i] + half * p.evolved_rate[i];
-                    p.evolved_half[i] = zh;
                     p.evolved[i] = zh + half * p.evolved_rate[i];
                 }
             }
@@ -56,9 +56,13 @@ impl<const D: usize> Simulation<D> {
         self.compute_derivatives(false)?;
         let clock = Instant::now();
         {
-            let (p, evolves) = (&mut self.parts, self.scheme.evolves());
+            // the half-step values of the opening kick, from the state the step started in
+            let (p, start) = (&mut self.parts, &self.restore_point.parts);
+            debug_assert_eq!(start.n_owned, n, "the restore point is this step's");
+            let evolves = self.scheme.evolves();
             for i in 0..n {
-                self.timings.energy_limited += close_kick(p, i, half, evolves) as u64;
+                let (vh, uh, zh) = half_step(start, i, half, evolves);
+                self.timings.energy_limited += close_kick(p, i, half, &vh, uh, zh) as u64;
             }
         }
         self.scheme.end_step(&mut self.parts);
@@ -81,4 +85,21 @@ impl<const D: usize> Simulation<D> {
             (0..self.parts.n_owned).fold(self.config.dt_max, |dt, i| dt.min(self.particle_step(i)));
         self.comm.min_f64(local)
     }
+}
+
+/// Particle i's half-step velocity, energy and (where the scheme `evolves`
+/// one) variable, kicked by `half` from `p`: the opening kick of a global
+/// step, for its drift from the current state and for its closing kick from
+/// the restore point, which holds the same values.
+#[inline]
+fn half_step<const D: usize>(
+    p: &Particles<D>,
+    i: usize,
+    half: f64,
+    evolves: bool,
+) -> (Vector<D>, f64, Option<f64>) {
+    let vh = std::array::from_fn(|k| p.velocity[i][k] + half * p.acceleration[i][k]);
+    let uh = p.thermal_energy[i] + half * p.heating[i];
+    let zh = evolves.then(|| p.evolved[i] + half * p.evolved_rate[i]);
+    (vh, uh, zh)
 }

@@ -267,7 +267,9 @@ impl<const D: usize> Simulation<D> {
         for &i in &self.active {
             let i = i as usize;
             let half = 0.5 * (p.step_end[i] - p.step_begin[i]) as f64 * tick;
-            self.timings.energy_limited += close_kick(p, i, half, evolves) as u64;
+            let (vh, uh) = (p.velocity_half[i], p.thermal_energy_half[i]);
+            let zh = evolves.then(|| p.evolved_half[i]);
+            self.timings.energy_limited += close_kick(p, i, half, &vh, uh, zh) as u64;
         }
     }
 
