@@ -60,6 +60,29 @@ pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
     }
 }
 
+/// Hands the pages of freed memory back to the system. Building the
+/// particles (and re-sorting them, or reading a checkpoint, or the caller's
+/// own arrays of the initial conditions) frees arrays of 8-24 MB per 10^6
+/// particles; glibc's malloc keeps such blocks in its heap once its adaptive
+/// threshold has risen past them, and a run's peak then counts them: 147 B
+/// per particle of disph's 702 at 10^6 (docs/performance.md). `malloc_trim`
+/// gives back the free pages without changing how memory is allocated. It
+/// runs before every step (a step allocates nothing, so there is little to
+/// give back and nothing to fault in again) and after the rare passes that
+/// free arrays. Other C libraries: nothing to do here.
+fn return_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> std::ffi::c_int;
+        }
+        // SAFETY: glibc's malloc_trim only releases free pages of its own heap
+        unsafe {
+            malloc_trim(0);
+        }
+    }
+}
+
 /// The closing half kick of particle i (with its new forces): velocity,
 /// energy and, where the scheme has one (`evolved_half` is `Some`), its
 /// variable from their half-step values. Returns whether the energy took the
@@ -426,6 +449,7 @@ impl<const D: usize> Simulation<D> {
         } else {
             sim.courant_step()
         };
+        return_free_memory();
         Ok(sim)
     }
 
@@ -456,6 +480,7 @@ impl<const D: usize> Simulation<D> {
         }
         self.parts = parts;
         self.settle_fields();
+        return_free_memory();
         self.time = time;
         self.steps = steps;
         self.dt_next = dt_next;
@@ -474,6 +499,7 @@ impl<const D: usize> Simulation<D> {
         self.parts.truncate_ghosts();
         self.domain = take_own_share(&mut self.parts, &self.sim_box, self.comm.as_ref());
         self.all_active = false;
+        return_free_memory();
     }
 
     /// The scheme's run-time name.
@@ -947,6 +973,7 @@ impl<const D: usize> Simulation<D> {
         }
         self.settle_fields();
         self.maybe_resort();
+        return_free_memory();
         self.save_restore_point();
         let outcome = if self.config.individual_steps {
             self.cycle(dt)
