@@ -497,9 +497,10 @@ particle_fields! {
         heating: f64 = 0.0;
         /// maximum signal velocity over neighbours (for the CFL condition)
         signal_velocity: f64 = 0.0;
-        /// velocity after the first half kick (every step, global or a
-        /// cycle, opens with that kick for every particle, so it means
-        /// nothing between steps)
+        /// velocity after the first half kick, with individual steps (every
+        /// cycle opens with that kick for every particle, so it means
+        /// nothing between steps; a global step evaluates it from its
+        /// restore point instead, and leaves this dormant)
         velocity_half: Vector<D> = [0.0; D], [scratch];
         /// thermal energy U after the first half kick (as `velocity_half`)
         thermal_energy_half: f64 = 0.0, [scratch];
