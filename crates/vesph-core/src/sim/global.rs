@@ -8,12 +8,11 @@
 //! closing kick evaluates them again, with the same expression, from the
 //! step's restore point (the state at its start), which every step saves.
 
-use crate::geometry::Vector;
-
 use std::time::Instant;
 
 use super::{advance_energy, close_kick, Simulation};
 use crate::error::Result;
+use crate::geometry::Vector;
 use crate::particles::Particles;
 
 impl<const D: usize> Simulation<D> {
