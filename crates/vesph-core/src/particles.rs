@@ -562,8 +562,8 @@ impl<const D: usize> Particles<D> {
     }
 
     /// Builds owned particles from the initial conditions (`thermal_energy` is
-    /// U = m u); every other field starts at its initial value, and the
-    /// half-step values at the given ones.
+    /// U = m u); every other field starts at its initial value (the
+    /// half-step values are scratch: each step's opening kick sets them).
     pub fn from_state(
         position: Vec<Vector<D>>,
         velocity: Vec<Vector<D>>,
@@ -573,8 +573,6 @@ impl<const D: usize> Particles<D> {
         id: Vec<u64>,
     ) -> Self {
         let mut p = Particles::with_len(position.len());
-        p.velocity_half = velocity.clone();
-        p.thermal_energy_half = thermal_energy.clone();
         p.position = position;
         p.velocity = velocity;
         p.mass = mass;

@@ -67,9 +67,10 @@ pub fn advance_energy(u: f64, du: f64) -> (f64, bool) {
 /// threshold has risen past them, and a run's peak then counts them: 147 B
 /// per particle of disph's 702 at 10^6 (docs/performance.md). `malloc_trim`
 /// gives back the free pages without changing how memory is allocated. It
-/// runs before every step (a step allocates nothing, so there is little to
-/// give back and nothing to fault in again) and after the rare passes that
-/// free arrays. Other C libraries: nothing to do here.
+/// runs before every step, after any re-sort and before the restore point is
+/// taken, so ahead of every peak (a step allocates nothing, so there is
+/// little to give back and nothing to fault in again). Other C libraries:
+/// nothing to do here.
 fn return_free_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -449,7 +450,6 @@ impl<const D: usize> Simulation<D> {
         } else {
             sim.courant_step()
         };
-        return_free_memory();
         Ok(sim)
     }
 
@@ -480,7 +480,6 @@ impl<const D: usize> Simulation<D> {
         }
         self.parts = parts;
         self.settle_fields();
-        return_free_memory();
         self.time = time;
         self.steps = steps;
         self.dt_next = dt_next;
@@ -499,7 +498,6 @@ impl<const D: usize> Simulation<D> {
         self.parts.truncate_ghosts();
         self.domain = take_own_share(&mut self.parts, &self.sim_box, self.comm.as_ref());
         self.all_active = false;
-        return_free_memory();
     }
 
     /// The scheme's run-time name.

@@ -218,11 +218,12 @@ impl SparseRows {
         for e in a..b {
             let j = self.columns[e] as usize;
             let d = sub(&xi, &p.position[j]);
-            if dot(&d, &d) >= hs2 {
+            let r2 = dot(&d, &d);
+            if r2 >= hs2 {
                 continue;
             }
             count += 1;
-            let dist = dot(&d, &d).sqrt();
+            let dist = r2.sqrt();
             let slope = if dist > 0.0 {
                 pass.kernel.w_dw(dist, p.h[i]).1 / dist
             } else {
